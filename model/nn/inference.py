@@ -1,0 +1,86 @@
+"""Step-wise inference for serving: demo features once, then one new state per control step.
+
+sigma's keys and values depend only on the demonstrations, so ``prepare`` computes them once
+(``DemoCache``). ``StepPolicy`` keeps the f_s outputs of the last ``history`` steps (f_s is per step, so an
+old step is never re-encoded) and reruns f_m, sigma and h over the current window at positions 0..L-1,
+as a right-padded training window sees them. Run under ``torch.inference_mode()`` with ``model.eval()``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import torch
+
+from .batch import TokenLayout
+from .model import MetaController
+
+
+@dataclass(frozen=True)
+class DemoCache:
+    """Everything the policy needs from the demonstrations and the token layout, computed once."""
+
+    keys: torch.Tensor
+    """sigma keys (1, J*H, S*T, hs)."""
+    values: torch.Tensor
+    """sigma values (1, J*H, S*T, hs)."""
+    key_mask: torch.Tensor
+    """Valid support steps (1, 1, 1, S*T)."""
+    kind: torch.Tensor
+    """(1, J)."""
+    actuated: torch.Tensor
+    """(1, J)."""
+    group: torch.Tensor
+    """(1, J)."""
+    position: torch.Tensor
+    """(1, J)."""
+    embodiment: torch.Tensor
+    """(1,)."""
+    task: torch.Tensor
+    """(1,)."""
+
+
+@torch.inference_mode()
+def prepare(model: MetaController, support_states: torch.Tensor, support_actions: torch.Tensor,
+            layout: TokenLayout, support_valid: torch.Tensor | None = None) -> DemoCache:
+    """Encode the demos: support_states (1, S, T, J, 3), support_actions (1, S, T, J), valid (1, S, T)."""
+    _, S, T, J, _ = support_states.shape
+    device = support_states.device
+    if support_valid is None:
+        support_valid = torch.ones(1, S, T, dtype=torch.bool, device=device)
+    rows = {name: getattr(layout, name).to(device).view(1, J)
+            for name in ("kind", "actuated", "group", "position")}
+    embodiment = torch.tensor([layout.embodiment], device=device)
+    task = torch.tensor([layout.task], device=device)
+    x = model.embed(support_states, rows["kind"], rows["actuated"], rows["position"], embodiment)
+    m_s = model.motion(model.structure(x, rows["group"], embodiment), task)  # (1, S, J, T, D)
+    v_s = model.encode_actions(support_actions)  # (1, S, J, T, D)
+    keys, values, key_mask = model.sigma.keys_values(m_s, v_s, support_valid)
+    return DemoCache(keys, values, key_mask, embodiment=embodiment, task=task, **rows)
+
+
+class StepPolicy:
+    """Closed-loop policy: ``reset()`` at episode start, then ``step(state)`` once per control step."""
+
+    def __init__(self, model: MetaController, cache: DemoCache) -> None:
+        self.model = model
+        self.cache = cache
+        self.window: deque[torch.Tensor] = deque(maxlen=model.config.history)
+
+    def reset(self) -> None:
+        """Forget the state history (new episode); the demo cache is kept."""
+        self.window.clear()
+
+    @torch.inference_mode()
+    def step(self, state: torch.Tensor) -> torch.Tensor:
+        """state (J, 3) -> per-token action (J,) for this step; PAD/unactuated entries are junk."""
+        c, model = self.cache, self.model
+        J = state.shape[0]
+        x = model.embed(state.view(1, 1, 1, J, 3), c.kind, c.actuated, c.position, c.embodiment)
+        z = model.structure(x, c.group, c.embodiment)  # (1, 1, 1, J, D)
+        self.window.append(z.view(J, -1))
+        window = torch.stack(tuple(self.window)).unsqueeze(0).unsqueeze(0)  # (1, 1, L, J, D)
+        m = model.motion(window, c.task)  # (1, 1, J, L, D)
+        action = model.decode(model.sigma(m, c.keys, c.values, c.key_mask))  # (1, 1, L, J)
+        return action[0, 0, -1]

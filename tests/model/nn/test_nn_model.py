@@ -1,0 +1,113 @@
+"""Shapes, masks and slots of the MetaController forward pass."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import pytest
+import torch
+from metacontroller.model.nn.batch import PAD, EpisodeBatch
+from metacontroller.model.nn.blocks import Block
+from metacontroller.model.nn.config import ModelConfig
+from metacontroller.model.nn.model import MetaController
+from metacontroller.model.nn.synthetic import random_batch
+
+
+def clone(batch: EpisodeBatch) -> EpisodeBatch:
+    return EpisodeBatch(**{f.name: getattr(batch, f.name).clone() for f in fields(batch)})
+
+
+def test_shapes_loss_and_gradients(config: ModelConfig, model: MetaController, batch: EpisodeBatch) -> None:
+    batch.check(config.max_tokens)
+    assert model.predict(batch).shape == batch.query_actions.shape
+    model.train()
+    loss, metrics = model(batch)
+    assert loss.ndim == 0 and torch.isfinite(loss)
+    assert set(metrics) == {"losses/action_mse", "losses/action_mae"}
+    loss.backward()
+    missing = [n for n, p in model.named_parameters() if p.grad is None]
+    assert not missing, f"parameters unused by the forward pass: {missing}"
+
+
+def test_paper_and_cpu_sizes_build() -> None:
+    assert MetaController(ModelConfig.small()).config.hidden == 128
+    paper = ModelConfig()
+    assert (paper.hidden, paper.blocks, paper.heads, paper.lora_rank) == (512, 6, 4, 16)
+
+
+@pytest.mark.parametrize("field, value", [("hidden", 30), ("blocks", 0), ("dropout", 1.5), ("heads", -1)])
+def test_config_errors_quote_the_value(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=str(value)):
+        ModelConfig(**{"hidden": 32, "heads": 4, field: value})
+
+
+def test_causality(model: MetaController, batch: EpisodeBatch) -> None:
+    batch.query_valid[:] = True
+    before = model.predict(batch)
+    changed = clone(batch)
+    changed.query_states[:, :, 3:] += 1.0
+    after = model.predict(changed)
+    torch.testing.assert_close(after[:, :, :3], before[:, :, :3], rtol=0, atol=1e-6)
+    assert (after[:, :, 3:] - before[:, :, 3:]).abs().max() > 1e-3
+
+
+def test_group_isolation(model: MetaController, batch: EpisodeBatch) -> None:
+    row = 1  # packed: group 0 = columns 0..2, group 1 = columns 3..4, column 5 padding
+    assert batch.group[row].tolist() == [0, 0, 0, 1, 1, -1]
+    before = model.predict(batch)
+    changed = clone(batch)
+    changed.query_states[row, :, :, 3:5] += 1.0
+    changed.support_states[row, :, :, 3:5] -= 1.0
+    changed.support_actions[row, :, :, 3:5] *= -1.0
+    after = model.predict(changed)
+    valid = batch.query_valid[row]
+    torch.testing.assert_close(after[row, :, :, :3][valid], before[row, :, :, :3][valid], rtol=0, atol=1e-6)
+    assert (after[row, :, :, 3:5][valid] - before[row, :, :, 3:5][valid]).abs().max() > 1e-3
+
+
+def test_padding_invariance(model: MetaController, batch: EpisodeBatch) -> None:
+    before = model.predict(batch)
+    changed = clone(batch)
+    pad = (batch.kind == PAD)[:, None, None, :]  # (B, 1, 1, J)
+    changed.query_states += 5.0 * pad.unsqueeze(-1)
+    changed.support_states -= 5.0 * pad.unsqueeze(-1)
+    changed.support_states[~batch.support_valid] = 7.0  # padded time steps
+    changed.support_actions[~batch.support_valid] = 0.9
+    changed.query_states[~batch.query_valid] = -7.0
+    after = model.predict(changed)
+    keep = batch.query_valid.unsqueeze(-1) & (batch.kind != PAD)[:, None, None, :]  # (B, Q, T, J)
+    assert pad.any() and (~batch.support_valid).any() and (~batch.query_valid).any()
+    torch.testing.assert_close(after[keep], before[keep], rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["embodiment", "task"])
+def test_slot_isolation(config: ModelConfig, model: MetaController, perturb, kind: str) -> None:
+    batch = random_batch(config, batch_size=4, S=2, Q=2, J=6, seed=3)
+    slot_of_row = getattr(batch, kind)
+    assert slot_of_row.tolist() == [0, 1, 0, 1]
+    before = model.predict(batch)
+    perturb(model, kind, slot=1)
+    after = model.predict(batch)
+    rows0, rows1 = slot_of_row == 0, slot_of_row == 1
+    torch.testing.assert_close(after[rows0], before[rows0], rtol=0, atol=1e-6)
+    assert (after[rows1] - before[rows1]).abs().max() > 1e-3
+
+
+def test_fresh_slot_is_identity_adaptation(config: ModelConfig) -> None:
+    torch.manual_seed(0)
+    plain = Block(config, n_slots=0, drop_path_rate=0.0).eval()
+    slotted = Block(config, n_slots=3, drop_path_rate=0.0).eval()
+    missing, unexpected = slotted.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected
+    assert {m.rsplit(".", 1)[-1] for m in missing} == {"slot_bias", "lora_a", "lora_b", "gamma"}
+    x = torch.randn(3, 4, 5, config.hidden)
+    with torch.no_grad():
+        torch.testing.assert_close(slotted(x, torch.tensor([0, 2, 1])), plain(x), rtol=0, atol=1e-6)
+        slotted.qkv.lora_b[1].add_(0.5)  # a trained slot does adapt
+        assert (slotted(x, torch.tensor([1, 1, 1])) - plain(x)).abs().max() > 1e-3
+
+
+def test_check_rejects_left_padding(batch: EpisodeBatch) -> None:
+    batch.query_valid[0, 0] = torch.tensor([False, True, True, True, True])
+    with pytest.raises(ValueError, match="prefix"):
+        batch.check()
