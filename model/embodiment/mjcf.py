@@ -1,0 +1,74 @@
+"""Compile untrusted MJCF text safely and canonically.
+
+Uploaded XML is never allowed to reach the file system: `<include>` and `file=` references must be served
+from the `assets` mapping the caller passes (the suite passes dm_control's shared assets; uploads pass none).
+The canonical form is the XML that MuJoCo writes back from the parsed spec (without comments), so
+whitespace, comments, attribute order and defaults classes do not change an embodiment's id.
+"""
+
+import hashlib
+import warnings
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+
+import mujoco
+from metacontroller.model.errors import InvalidMJCFError
+
+MAX_MJCF_BYTES = 1 << 20
+"""Largest MJCF text accepted (1 MiB): robots are a few kB; this bounds parse and compile time."""
+
+
+def _check_well_formed(xml: str, assets: Mapping[str, bytes]) -> None:
+    size = len(xml.encode())
+    if size > MAX_MJCF_BYTES:
+        raise InvalidMJCFError(f"MJCF is {size} bytes; the limit is {MAX_MJCF_BYTES} bytes")
+    if "<!DOCTYPE" in xml or "<!ENTITY" in xml:
+        raise InvalidMJCFError("MJCF must not contain a DOCTYPE or ENTITY declaration")
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError as e:
+        raise InvalidMJCFError(f"MJCF is not well-formed XML: {e}") from None
+    if root.tag != "mujoco":
+        raise InvalidMJCFError(f"MJCF root element must be <mujoco>, got <{root.tag}>")
+    for element in root.iter():
+        reference = element.get("file")
+        if reference is not None and reference not in assets and reference.lstrip("./") not in assets:
+            raise InvalidMJCFError(
+                f"<{element.tag} file={reference!r}> refers to a file that was not uploaded with the MJCF"
+            )
+
+
+def _without_comments(xml: str) -> str:
+    # MuJoCo's writer keeps comments; ElementTree drops them. MJCF carries no text content, so all
+    # whitespace is re-laid out uniformly.
+    root = ET.fromstring(xml)
+    for element in root.iter():
+        element.text = element.tail = None
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode")
+
+
+def compile_mjcf(xml: str | bytes, assets: Mapping[str, bytes] | None = None) -> tuple[str, mujoco.MjModel]:
+    """Validate and compile MJCF; return (canonical XML, model). Raises InvalidMJCFError."""
+    if isinstance(xml, bytes):
+        try:
+            xml = xml.decode()
+        except UnicodeDecodeError as e:
+            raise InvalidMJCFError(f"MJCF is not UTF-8 text: {e}") from None
+    files = dict(assets or {})
+    _check_well_formed(xml, files)
+    try:
+        with warnings.catch_warnings():
+            # dm_control's cheetah still uses a deprecated compiler attribute; it is harmless.
+            warnings.filterwarnings("ignore", message=".*settotalmass.*")
+            spec = mujoco.MjSpec.from_string(xml, include=files)
+            canonical = _without_comments(spec.to_xml())
+        model = mujoco.MjModel.from_xml_string(canonical)
+    except ValueError as e:
+        raise InvalidMJCFError(f"MuJoCo rejected the MJCF: {str(e).strip()}") from None
+    return canonical, model
+
+
+def content_id(canonical_xml: str) -> str:
+    """Stable embodiment id: a hash of the canonical XML."""
+    return "emb-" + hashlib.sha256(canonical_xml.encode()).hexdigest()[:16]
