@@ -27,3 +27,7 @@ class UnsupportedEmbodimentError(InvalidInputError):
 
 class InvalidDataError(InvalidInputError):
     """A demonstration or dataset file does not match its embodiment or the on-disk format."""
+
+
+class AdapterMismatchError(MetaControllerError):
+    """An adapter was trained on another backbone (or is not an adapter at all)."""

@@ -1,0 +1,164 @@
+"""Episodic support/query sampling: tokenized demonstrations -> EpisodeBatch.
+
+One `TokenizedTask` holds the normalized token features and token actions of one (embodiment, task)'s
+trajectories. An episode draws S support windows and Q query windows of `history` steps from two disjoint
+sets of its trajectories, so the query is predicted from other demonstrations than its own. Small
+embodiments are packed along the joint axis: a row of `pack_tokens` tokens holds several independent
+episodes of the same (embodiment, task), told apart by `group` (f_s attends only within a group).
+"""
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import torch
+from metacontroller.model.embodiment import ActionCodec, EmbodimentSpec, Normalizer, StateTokenizer
+from metacontroller.model.errors import InvalidDataError
+from metacontroller.model.nn.batch import PAD, EpisodeBatch
+
+MIN_DEMO_STEPS = 10
+"""A demonstration must fill at least one history window."""
+
+
+class Demo(Protocol):
+    """What sampling needs of a trajectory (the dataset format's Trajectory satisfies it)."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    extras: np.ndarray
+    action: np.ndarray
+
+
+@dataclass(frozen=True)
+class TokenizedTask:
+    """Normalized tokens of one (embodiment, task)'s trajectories, ready for window sampling."""
+
+    spec: EmbodimentSpec
+    states: list[np.ndarray]
+    """Per trajectory (T_i, J, 3) float32 normalized features."""
+    actions: list[np.ndarray]
+    """Per trajectory (T_i, J) float32 token actions in [-1, 1]."""
+    normalizer: Normalizer
+    stages: tuple[int, ...] = ()
+    """Per trajectory expert stage id (quality level); adjacent stages are sampled together."""
+
+    @property
+    def num_tokens(self) -> int:
+        return self.spec.num_tokens
+
+
+def tokenize(
+    spec: EmbodimentSpec,
+    demos: Sequence[Demo],
+    normalizer: Normalizer | None = None,
+    stages: Sequence[int] = (),
+) -> TokenizedTask:
+    """Tokenize demos; fit the normalizer on them unless one is given."""
+    if not demos:
+        raise InvalidDataError("at least one demonstration is required")
+    for i, d in enumerate(demos):
+        if len(d.qpos) < MIN_DEMO_STEPS:
+            steps = len(d.qpos)
+            raise InvalidDataError(f"trajectory {i} has {steps} steps; at least {MIN_DEMO_STEPS} needed")
+    tokenizer, codec = StateTokenizer(spec), ActionCodec(spec)
+    features = [tokenizer(d.qpos, d.qvel, d.extras) for d in demos]
+    normalizer = normalizer or Normalizer.fit(spec, np.concatenate(features))
+    states = [normalizer(f).astype(np.float32) for f in features]
+    actions = [codec.encode(d.action).astype(np.float32) for d in demos]
+    return TokenizedTask(spec, states, actions, normalizer, tuple(stages))
+
+
+def split_support_query(count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Disjoint support / query trajectory indices (with one trajectory, both are that trajectory)."""
+    if count == 1:
+        return np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    order = rng.permutation(count)
+    half = count // 2
+    return order[half:], order[:half]
+
+
+@dataclass(frozen=True)
+class EpisodeShape:
+    support: int = 4
+    """S: support windows per episode."""
+    query: int = 4
+    """Q: query windows per episode."""
+    history: int = 10
+    """T: steps per window."""
+    pack_tokens: int = 10
+    """J of a packed row: small embodiments are packed up to this many tokens."""
+
+
+def _windows(
+    states: list[np.ndarray], actions: list[np.ndarray], ids: np.ndarray, count: int, T: int, rng
+) -> tuple[np.ndarray, np.ndarray]:
+    out_s = np.zeros((count, T) + states[0].shape[1:], dtype=np.float32)
+    out_a = np.zeros((count, T, actions[0].shape[1]), dtype=np.float32)
+    for n, i in enumerate(rng.choice(ids, size=count)):
+        start = rng.integers(0, max(1, len(states[i]) - T + 1))
+        window = slice(start, start + T)
+        length = len(states[i][window])
+        out_s[n, :length], out_a[n, :length] = states[i][window], actions[i][window]
+    return out_s, out_a
+
+
+def sample_episodes(
+    tasks: Sequence[TokenizedTask],
+    embodiment_slots: Sequence[int],
+    task_slots: Sequence[int],
+    shape: EpisodeShape,
+    rng: np.random.Generator,
+    stage_window: int = 10,
+) -> EpisodeBatch:
+    """One row per entry of `tasks` (repeats allowed). Each row packs floor(pack_tokens / J) episodes.
+
+    With stage ids, each episode first picks a window of `stage_window` adjacent stages, so support and
+    query come from experts of similar quality (the paper's temporal segments).
+    """
+    S, Q, T = shape.support, shape.query, shape.history
+    J_row = max(shape.pack_tokens, max(t.num_tokens for t in tasks))
+    B = len(tasks)
+    kind = np.full((B, J_row), PAD, dtype=np.int64)
+    group = np.full((B, J_row), -1, dtype=np.int64)
+    position = np.zeros((B, J_row), dtype=np.int64)
+    actuated = np.zeros((B, J_row), dtype=bool)
+    s_states = np.zeros((B, S, T, J_row, 3), dtype=np.float32)
+    s_actions = np.zeros((B, S, T, J_row), dtype=np.float32)
+    q_states = np.zeros((B, Q, T, J_row, 3), dtype=np.float32)
+    q_actions = np.zeros((B, Q, T, J_row), dtype=np.float32)
+    for b, task in enumerate(tasks):
+        J = task.num_tokens
+        for instance in range(J_row // J):
+            cols = slice(instance * J, (instance + 1) * J)
+            kind[b, cols] = task.spec.kind_ids
+            group[b, cols] = instance
+            position[b, cols] = np.arange(J)
+            actuated[b, cols] = task.spec.actuated_mask
+            pool = np.arange(len(task.states))
+            if task.stages:
+                stages = np.asarray(task.stages)
+                low = rng.choice(stages) - stage_window // 2
+                near = pool[(stages >= low) & (stages < low + stage_window)]
+                pool = near if len(near) else pool
+            support, query = split_support_query(len(pool), rng)
+            s_states[b, :, :, cols], s_actions[b, :, :, cols] = _windows(
+                task.states, task.actions, pool[support], S, T, rng
+            )
+            q_states[b, :, :, cols], q_actions[b, :, :, cols] = _windows(
+                task.states, task.actions, pool[query], Q, T, rng
+            )
+    return EpisodeBatch(
+        kind=torch.from_numpy(kind),
+        actuated=torch.from_numpy(actuated),
+        group=torch.from_numpy(group),
+        position=torch.from_numpy(position),
+        embodiment=torch.tensor(list(embodiment_slots), dtype=torch.long),
+        task=torch.tensor(list(task_slots), dtype=torch.long),
+        support_states=torch.from_numpy(s_states),
+        support_actions=torch.from_numpy(s_actions),
+        support_valid=torch.ones(B, S, T, dtype=torch.bool),
+        query_states=torch.from_numpy(q_states),
+        query_actions=torch.from_numpy(q_actions),
+        query_valid=torch.ones(B, Q, T, dtype=torch.bool),
+    )

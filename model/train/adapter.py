@@ -1,0 +1,63 @@
+"""A fine-tuned adapter: only the adaptive tensors of one (embodiment, task), plus what serving needs.
+
+One safetensors file. Its header metadata holds a JSON document under "metacontroller.adapter": format
+tag, base backbone hash, embodiment id, task, LoRA rank, the embodiment's normalization statistics and
+training metrics. Written atomically, so a reader never sees a partial file.
+"""
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from metacontroller.model.errors import AdapterMismatchError
+from safetensors import SafetensorError
+from safetensors.torch import load_file, safe_open, save_file
+
+FORMAT = "metacontroller.adapter/v1"
+METADATA_KEY = "metacontroller.adapter"
+
+
+@dataclass
+class Adapter:
+    tensors: dict[str, torch.Tensor]
+    metadata: dict[str, Any] = field(default_factory=dict)
+    """backbone_hash, embodiment_id, task, lora_rank, normalizer, metrics, ..."""
+
+    @property
+    def backbone_hash(self) -> str:
+        return str(self.metadata["backbone_hash"])
+
+    def save(self, path: str | Path) -> None:
+        path = Path(path)
+        header = {METADATA_KEY: json.dumps({"format": FORMAT, **self.metadata})}
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        save_file({k: v.contiguous() for k, v in self.tensors.items()}, str(tmp), metadata=header)
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path: str | Path, backbone_hash: str | None = None) -> "Adapter":
+        """Load and check; with `backbone_hash`, refuse an adapter trained on another backbone."""
+        metadata = read_metadata(path)
+        if backbone_hash is not None and metadata.get("backbone_hash") != backbone_hash:
+            raise AdapterMismatchError(
+                f"adapter {Path(path).name} was trained on backbone {metadata.get('backbone_hash')!r}, "
+                f"but the server runs {backbone_hash!r}"
+            )
+        return cls(tensors=load_file(str(path)), metadata=metadata)
+
+
+def read_metadata(path: str | Path) -> dict[str, Any]:
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            header = f.metadata() or {}
+    except (SafetensorError, OSError) as e:
+        raise AdapterMismatchError(f"{Path(path).name} is not a readable safetensors file: {e}") from None
+    if METADATA_KEY not in header:
+        raise AdapterMismatchError(f"{Path(path).name} has no {METADATA_KEY!r} metadata: not an adapter")
+    metadata = json.loads(header[METADATA_KEY])
+    if metadata.pop("format", None) != FORMAT:
+        raise AdapterMismatchError(f"{Path(path).name} is not in format {FORMAT}")
+    return metadata

@@ -1,0 +1,125 @@
+"""Few-shot fine-tuning: train only one (embodiment, task) adapter slot on a handful of demonstrations.
+
+Everything shared is frozen. The new slot starts from the most similar robot the backbone has seen (same
+token kinds; else the longest common kind prefix, with p_s^E interpolated to the new token count), found
+automatically from the backbone's metadata. Support and query windows come from disjoint demonstrations.
+"""
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from metacontroller.model.data.episodes import Demo, EpisodeShape, sample_episodes, tokenize
+from metacontroller.model.embodiment import EmbodimentSpec
+from metacontroller.model.errors import InvalidInputError, MetaControllerError
+from metacontroller.model.nn.adapters import extract_adapter, freeze_shared, model_for_new_slot
+from metacontroller.model.train.adapter import Adapter
+from metacontroller.model.weights import Backbone
+
+
+class FinetuneCancelled(MetaControllerError):
+    """should_stop() asked the run to stop; no adapter was produced."""
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    steps: int = 300
+    """Optimizer steps."""
+    learning_rate: float = 1e-3
+    """AdamW learning rate of the adapter parameters."""
+    lora_rank: int | None = None
+    """Must equal the backbone's rank (slots are shaped by it); None takes the backbone's."""
+    batch_size: int = 8
+    """Episodes per step (before packing small robots along the joint axis)."""
+    seed: int = 0
+    event_every: int = 10
+    """Report progress every this many steps."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.steps, int) or self.steps < 1:
+            raise InvalidInputError(f"steps must be a positive integer, got {self.steps!r}")
+        if not 0.0 < self.learning_rate <= 1.0:
+            raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
+        if not isinstance(self.batch_size, int) or not 1 <= self.batch_size <= 256:
+            raise InvalidInputError(f"batch_size must be an integer in [1, 256], got {self.batch_size!r}")
+
+
+def closest_seen_embodiment(backbone: Backbone, spec: EmbodimentSpec) -> tuple[str | None, int]:
+    """(name, shared kind-prefix length) of the seen embodiment whose token layout best matches `spec`."""
+    kinds = tuple(int(k) for k in spec.kind_ids)
+    best, best_score = None, (0, 0)
+    for name, seen in backbone.embodiments.items():
+        prefix = 0
+        while prefix < min(len(kinds), len(seen.kinds)) and kinds[prefix] == seen.kinds[prefix]:
+            prefix += 1
+        score = (int(seen.kinds == kinds), prefix)
+        if score > best_score:
+            best, best_score = name, score
+    return best, best_score[1]
+
+
+def finetune(
+    backbone: Backbone,
+    spec: EmbodimentSpec,
+    demos: Sequence[Demo],
+    task: str,
+    config: FinetuneConfig = FinetuneConfig(),
+    on_event: Callable[[dict[str, Any]], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> Adapter:
+    if config.lora_rank not in (None, backbone.config.lora_rank):
+        raise InvalidInputError(
+            f"lora_rank {config.lora_rank} differs from the backbone's rank {backbone.config.lora_rank}"
+        )
+    started = time.perf_counter()
+    data = tokenize(spec, demos)
+    source, _ = closest_seen_embodiment(backbone, spec)
+    seen = backbone.embodiments.get(source) if source else None
+    source_task = next((slot for name, slot in backbone.tasks.items() if name.split("-")[0] == source), None)
+    model = model_for_new_slot(
+        backbone.model,
+        embodiment=seen.slot if seen else None,
+        task=source_task,
+        source_tokens=len(seen.kinds) if seen else None,
+        target_tokens=spec.num_tokens if seen else None,
+    )
+    model.train()
+    trainable = freeze_shared(model)
+    optimizer = torch.optim.AdamW(trainable, lr=config.learning_rate, weight_decay=0.0)
+    rng = np.random.default_rng(config.seed)
+    shape = EpisodeShape(history=backbone.config.history)
+    losses: list[float] = []
+    for step in range(1, config.steps + 1):
+        if should_stop is not None and should_stop():
+            raise FinetuneCancelled(f"cancelled at step {step - 1} of {config.steps}")
+        batch = sample_episodes([data] * config.batch_size, [0] * config.batch_size, [0] * config.batch_size,
+                                shape, rng)  # fmt: skip
+        loss, _ = model(batch)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(trainable, 5.0)
+        optimizer.step()
+        losses.append(loss.item())
+        if on_event is not None and (step % config.event_every == 0 or step == config.steps):
+            window = losses[-config.event_every :]
+            on_event({"step": step, "total": config.steps, "loss": sum(window) / len(window)})
+    model.eval()
+    metadata = {
+        "backbone_hash": backbone.hash,
+        "embodiment_id": spec.id,
+        "task": task,
+        "lora_rank": backbone.config.lora_rank,
+        "num_tokens": spec.num_tokens,
+        "normalizer": data.normalizer.to_dict(),
+        "initialized_from": source,
+        "metrics": {
+            "steps": config.steps,
+            "final_loss": float(np.mean(losses[-config.event_every :])),
+            "demonstrations": len(demos),
+            "seconds": time.perf_counter() - started,
+        },
+    }
+    return Adapter(tensors=extract_adapter(model, 0, 0), metadata=metadata)

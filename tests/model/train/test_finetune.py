@@ -1,0 +1,78 @@
+import numpy as np
+import pytest
+import torch
+from metacontroller.model.errors import AdapterMismatchError, InvalidDataError, InvalidInputError
+from metacontroller.model.nn.adapters import adaptive_parameters
+from metacontroller.model.policy import AdapterRuntime
+from metacontroller.model.train.adapter import Adapter
+from metacontroller.model.train.finetune import FinetuneCancelled, FinetuneConfig, finetune
+from metacontroller.model.weights import Backbone, SeenEmbodiment
+from support.demos import rollout_demos
+
+
+def test_finetune_trains_only_the_adapter_and_serves(tiny_backbone, tmp_path):
+    env, demos = rollout_demos("reacher_four-easy", count=3)
+    shared_before = {k: v.clone() for k, v in tiny_backbone.model.state_dict().items()}
+    events = []
+    adapter = finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(steps=6, batch_size=2,
+                       event_every=2), on_event=events.append)  # fmt: skip
+    assert [e["step"] for e in events] == [2, 4, 6]
+    for k, v in tiny_backbone.model.state_dict().items():
+        assert torch.equal(v, shared_before[k]), f"backbone tensor {k} changed"
+    kinds = adaptive_parameters(tiny_backbone.model)
+    assert set(adapter.tensors) == {f"{kind}.{name}" for name, kind in kinds.items()}
+
+    path = tmp_path / "adapter.safetensors"
+    adapter.save(path)
+    loaded = Adapter.load(path, backbone_hash=tiny_backbone.hash)
+    assert loaded.metadata["embodiment_id"] == env.spec.id and loaded.metadata["task"] == env.name
+
+    policy = AdapterRuntime(tiny_backbone, loaded, env.spec, demos).new_policy()
+    obs = env.reset(seed=7)
+    low, high = env.action_bounds()
+    for _ in range(12):
+        action = policy.act(obs.qpos, obs.qvel, obs.extras)
+        assert action.shape == (env.spec.nu,) and np.all((low <= action) & (action <= high))
+        obs, _ = env.step(action)
+
+
+def test_adapter_from_another_backbone_is_refused(tiny_backbone, tmp_path):
+    env, demos = rollout_demos("pendulum-swingup", count=2, steps=20)
+    adapter = finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(steps=1, batch_size=1))
+    adapter.save(tmp_path / "a.safetensors")
+    with pytest.raises(AdapterMismatchError, match="trained on backbone"):
+        Adapter.load(tmp_path / "a.safetensors", backbone_hash="sha256-other")
+    (tmp_path / "junk.safetensors").write_bytes(b"not a safetensors file")
+    with pytest.raises(AdapterMismatchError, match="not a readable safetensors file"):
+        Adapter.load(tmp_path / "junk.safetensors")
+
+
+def test_new_robot_starts_from_the_closest_seen_layout(tiny_backbone):
+    env, demos = rollout_demos("reacher_four-hard", count=2, steps=20)
+    kinds = tuple(int(k) for k in env.spec.kind_ids)
+    backbone = Backbone(tiny_backbone.model, tiny_backbone.config, tiny_backbone.hash,
+                        embodiments={"other": SeenEmbodiment(0, (0,)), "same": SeenEmbodiment(1, kinds)},
+                        tasks={"same-x": 1})  # fmt: skip
+    adapter = finetune(backbone, env.spec, demos, env.name, FinetuneConfig(steps=1, batch_size=1))
+    assert adapter.metadata["initialized_from"] == "same"
+
+
+def test_cancel_and_bad_inputs(tiny_backbone):
+    env, demos = rollout_demos("pendulum-swingup", count=1, steps=20)
+    with pytest.raises(FinetuneCancelled, match="cancelled at step 0"):
+        finetune(tiny_backbone, env.spec, demos, env.name, should_stop=lambda: True)
+    with pytest.raises(InvalidDataError, match="at least 10 needed"):
+        finetune(tiny_backbone, env.spec, [rollout_demos("pendulum-swingup", 1, steps=5)[1][0]], env.name)
+    with pytest.raises(InvalidInputError, match="steps must be a positive integer"):
+        FinetuneConfig(steps=0)
+    with pytest.raises(InvalidInputError, match="differs from the backbone's rank"):
+        finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(lora_rank=16))
+
+
+def test_backbone_save_load_round_trip(tiny_backbone, tmp_path):
+    tiny_backbone.embodiments = {"pendulum": SeenEmbodiment(0, (1,))}
+    digest = tiny_backbone.save(tmp_path / "bb")
+    loaded = Backbone.load(tmp_path / "bb")
+    assert loaded.hash == digest and loaded.embodiments == tiny_backbone.embodiments
+    for k, v in tiny_backbone.model.state_dict().items():
+        assert torch.equal(loaded.model.state_dict()[k], v)
