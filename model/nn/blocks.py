@@ -40,14 +40,16 @@ class AdaptiveLinear(nn.Module):
 
     def forward(self, x: torch.Tensor, slot: torch.Tensor | None) -> torch.Tensor:
         """x (B, M, d_in), slot (B,) -> (B, M, parts * d_out)."""
-        y = F.linear(x, self.weight, self.bias)
         if slot is None or not self.n_slots:
-            return y
-        B, M, _ = x.shape
-        low = torch.bmm(x, self.lora_a[slot])  # (B, M, parts * rank)
-        low = low.view(B, M, self.parts, -1)  # (B, M, parts, rank)
-        up = torch.einsum("bmpr,bpro->bmpo", low, self.lora_b[slot])  # (B, M, parts, d_out)
-        return y + up.reshape(B, M, -1) + self.slot_bias[slot].unsqueeze(1)
+            return F.linear(x, self.weight, self.bias)
+        B, d_in = x.shape[0], x.shape[-1]
+        # Merge each row's LoRA into its weight, W^T + A B (B, d_in, parts*d_out): one batched matmul over
+        # the row's M tokens replaces a dense matmul plus two low-rank ones and their copies.
+        a = self.lora_a[slot].view(B, d_in, self.parts, -1)  # (B, d_in, parts, rank)
+        delta = torch.einsum("bipr,bpro->bipo", a, self.lora_b[slot])  # (B, d_in, parts, d_out)
+        weight = self.weight.t() + delta.reshape(B, d_in, -1)  # (B, d_in, parts*d_out)
+        bias = (self.bias + self.slot_bias[slot]).unsqueeze(1)  # (B, 1, parts*d_out)
+        return torch.baddbmm(bias, x, weight)
 
 
 class AdaptiveLayerNorm(nn.Module):
@@ -67,6 +69,23 @@ class AdaptiveLayerNorm(nn.Module):
         if slot is None or not self.n_slots:
             return y
         return y + self.slot_bias[slot].unsqueeze(1)
+
+
+def dropout(x: torch.Tensor, rate: float, training: bool) -> torch.Tensor:
+    """Inverted dropout; on CPU with 15-bit masks cut from 64-bit random words.
+
+    CPU ``bernoulli_`` draws one float per element and took ~16% of a CPU training step; one int64 draw
+    gives four masks, 4-5x cheaper. The rate is rounded to a multiple of 2^-15.
+    """
+    if rate == 0.0 or not training:
+        return x
+    if x.device.type != "cpu":
+        return F.dropout(x, rate, training=True)
+    n = x.numel()
+    words = torch.empty((n + 3) // 4, dtype=torch.int64, device=x.device).random_()
+    chunks = words.view(torch.int16)[:n] & 0x7FFF  # uniform on [0, 2^15) (random_ leaves bit 63 zero)
+    keep = (chunks >= round(rate * 2**15)).view(x.shape)
+    return x * keep.to(x.dtype) * (1.0 / (1.0 - rate))
 
 
 def drop_path(x: torch.Tensor, rate: float, training: bool) -> torch.Tensor:
@@ -107,12 +126,12 @@ class Block(nn.Module):
         q, k, v = qkv.reshape(3, B, K * H, L, D // H).unbind(0)  # (B, K*H, L, hs) each
         y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal)  # (B, K*H, L, hs)
         y = y.view(B, K, H, L, D // H).transpose(2, 3).reshape(B, K * L, D)  # (B, K*L, D)
-        return F.dropout(self.out(y, slot), self.dropout, self.training)
+        return dropout(self.out(y, slot), self.dropout, self.training)
 
     def mlp(self, x: torch.Tensor, slot: torch.Tensor | None) -> torch.Tensor:
         """x (B, M, D) -> (B, M, D)."""
         h = F.gelu(self.fc1(self.ln_2(x, slot), slot))
-        return F.dropout(self.fc2(h, slot), self.dropout, self.training)
+        return dropout(self.fc2(h, slot), self.dropout, self.training)
 
     def forward(self, x: torch.Tensor, slot: torch.Tensor | None = None, mask: torch.Tensor | None = None,
                 causal: bool = False) -> torch.Tensor:

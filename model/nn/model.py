@@ -14,7 +14,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .batch import GLOBAL, HINGE, SLIDE, EpisodeBatch
-from .blocks import Stack
+from .blocks import Stack, dropout
 from .config import ModelConfig
 
 
@@ -77,7 +77,6 @@ class MetaController(nn.Module):
         self.actuated_embedding = nn.Parameter(torch.randn(D) * 0.02)
         # p_s^E, one vector per token position of each embodiment.
         self.position_embedding = nn.Parameter(torch.randn(E, config.max_tokens, D) * 0.02)
-        self.drop = nn.Dropout(config.dropout)
         self.f_s = Stack(config, E)
         self.time_embedding_m = nn.Parameter(torch.randn(config.history, D) * 0.02)  # p_m
         self.f_m = Stack(config, config.n_task_slots)
@@ -102,7 +101,7 @@ class MetaController(nn.Module):
         token = self.position_embedding[embodiment.unsqueeze(1), position]  # (B, J, D)
         token = token + actuated.unsqueeze(-1) * self.actuated_embedding  # (B, J, D)
         x = x + token.unsqueeze(1)  # (B, N*T, J, D)
-        return self.drop(x).view(B, N, T, J, -1)
+        return dropout(x, self.config.dropout, self.training).view(B, N, T, J, -1)
 
     def structure(self, x: torch.Tensor, group: torch.Tensor, embodiment: torch.Tensor) -> torch.Tensor:
         """f_s: bidirectional attention across the joints of one packed instance at each step.
@@ -127,7 +126,7 @@ class MetaController(nn.Module):
         """g: scalar action -> linear -> causal transformer along time. (B, S, T, J) -> v (B, S, J, T, D)."""
         B, S, T, J = actions.shape
         a = actions.transpose(2, 3).reshape(B, S * J, T, 1)  # (B, S*J, T, 1)
-        x = self.drop(self.action_proj(a) + self.time_embedding_g[:T])  # (B, S*J, T, D)
+        x = dropout(self.action_proj(a) + self.time_embedding_g[:T], self.config.dropout, self.training)
         return self.g(x, causal=True).view(B, S, J, T, -1)
 
     def decode(self, v_hat: torch.Tensor) -> torch.Tensor:
