@@ -1,0 +1,64 @@
+"""Which expert generates which task, and how hard it tries.
+
+Each task has a base planner (horizon and samples sized to its dynamics, measured on one core); an expert
+kind picks the update rule, and the stage scales the sampling budget, giving the spread of expert quality
+the meta-training data needs (adjacent stages = similar quality). Held-out tasks' demonstrations always
+use the top stage.
+"""
+
+from dataclasses import replace
+from typing import Literal
+
+from metacontroller.model.experts.planner import PlannerConfig
+from metacontroller.model.suite import TASKS
+
+ExpertKind = Literal["mppi", "cem"]
+KINDS: tuple[ExpertKind, ...] = ("mppi", "cem")
+STAGE_BUDGETS = (0.25, 0.5, 1.0)
+"""Sampling budget of each stage, relative to the task's base planner."""
+TOP_STAGE = len(STAGE_BUDGETS) - 1
+STAGE_BLOCK = 10
+"""Consecutive trajectory ids per stage for training tasks: ids 0-9 stage 0, 10-19 stage 1, then top."""
+
+_LIGHT = PlannerConfig(samples=64, horizon=20)
+_BY_EMBODIMENT = {
+    "acrobot": PlannerConfig(samples=128, horizon=60, knots=6),
+    "ball_in_cup": PlannerConfig(samples=128, horizon=25, knots=5, noise=0.5),
+    "cartpole": PlannerConfig(samples=64, horizon=50, knots=5),
+    "cartpole_two": PlannerConfig(samples=128, horizon=50, knots=6),
+    "cheetah": PlannerConfig(samples=128, horizon=20, knots=4, noise=0.4),
+    "hopper": PlannerConfig(samples=128, horizon=20, knots=4, noise=0.4, uniform_fraction=0.1),
+    "pendulum": PlannerConfig(samples=64, horizon=50, knots=5),
+    "point_mass": PlannerConfig(samples=64, horizon=25),
+    "walker": PlannerConfig(samples=96, horizon=16, knots=4, noise=0.4, uniform_fraction=0.25),
+    "wolf": PlannerConfig(samples=96, horizon=16, knots=4, noise=0.4, uniform_fraction=0.25),
+}
+_BY_TASK = {
+    "cartpole-swingup": PlannerConfig(samples=128, horizon=50, knots=5),
+    "pendulum-spin": PlannerConfig(samples=32, horizon=25),
+}
+
+
+def base_config(task: str) -> PlannerConfig:
+    return _BY_TASK.get(task) or _BY_EMBODIMENT.get(TASKS[task].embodiment, _LIGHT)
+
+
+def planner_config(task: str, kind: ExpertKind, stage: int) -> PlannerConfig:
+    """The planner of expert `kind` at quality `stage` on `task`."""
+    if kind not in KINDS:
+        raise ValueError(f"unknown expert kind {kind!r}; one of {KINDS}")
+    if not 0 <= stage <= TOP_STAGE:
+        raise ValueError(f"stage {stage} outside 0..{TOP_STAGE}")
+    config = base_config(task)
+    if kind == "cem":
+        # Three refinement rounds of a third of the samples: about the same rollouts per replanning.
+        samples = max(16, config.samples // 3)
+        config = replace(config, method="cem", iterations=3, samples=samples, elites=max(4, samples // 8))
+    return config.scaled(STAGE_BUDGETS[stage])
+
+
+def stage_of(task: str, index: int) -> int:
+    """Quality stage of trajectory `index`: held-out demos are top-stage; training ids rise in blocks."""
+    if TASKS[task].split == "test":
+        return TOP_STAGE
+    return min(index // STAGE_BLOCK, TOP_STAGE)

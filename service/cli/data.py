@@ -1,0 +1,73 @@
+"""Summarize the datasets: per task its split, trajectories, steps, expert, returns and CPU time spent."""
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+
+@dataclass(frozen=True)
+class Args:
+    action: Annotated[Literal["summary"], tyro.conf.Positional] = "summary"
+    """What to do: `summary` of every task's dataset."""
+    json: bool = False
+    """Print JSON instead of a table."""
+    root: Path | None = None
+    """Datasets folder (default: `$METACONTROLLER_DATASETS` or the repository's `datasets/`)."""
+
+
+def _mean_stderr(values: list[float]) -> tuple[float | None, float | None]:
+    if not values:
+        return None, None
+    mean = sum(values) / len(values)
+    if len(values) < 2:
+        return mean, None
+    var = sum((v - mean) ** 2 for v in values) / (len(values) - 1)
+    return mean, math.sqrt(var / len(values))
+
+
+def summarize(root: Path | None = None) -> list[dict]:
+    """One row per task; the expert return is over the top-stage trajectories (the demonstrating agent)."""
+    from metacontroller.model.data.store import TaskDataset
+    from metacontroller.model.eval.random_baseline import RANDOM_RETURNS_FILE, load_random_returns
+    from metacontroller.model.suite import TASKS
+
+    random = load_random_returns() if RANDOM_RETURNS_FILE.exists() else {}
+    rows = []
+    for name, info in TASKS.items():
+        metas = TaskDataset(name, root).metas()
+        top = max((m.stage for m in metas), default=0)
+        mean, stderr = _mean_stderr([m.episode_return for m in metas if m.stage == top])
+        rows.append({
+            "task": name,
+            "split": info.split,
+            "trajectories": len(metas),
+            "steps": sum(m.steps for m in metas),
+            "experts": sorted({m.expert for m in metas}),
+            "stages": {s: sum(m.stage == s for m in metas) for s in sorted({m.stage for m in metas})},
+            "expert_return_mean": mean,
+            "expert_return_stderr": stderr,
+            "random_return": random.get(name),
+            "cpu_seconds": sum(m.cpu_seconds for m in metas),
+        })
+    return rows
+
+
+def run(args: Args) -> int:
+    rows = summarize(args.root)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+
+    def fmt(x: float | None, spec: str = ".1f") -> str:
+        return "-" if x is None else format(x, spec)
+
+    print(f"{'task':28s} {'split':5s} {'traj':>5s} {'expert':>14s} {'random':>7s} {'cpu-h':>6s}  stages")
+    for r in rows:
+        expert = f"{fmt(r['expert_return_mean'])}±{fmt(r['expert_return_stderr'])}"
+        print(f"{r['task']:28s} {r['split']:5s} {r['trajectories']:5d} {expert:>14s} "
+              f"{fmt(r['random_return']):>7s} {r['cpu_seconds'] / 3600:6.2f}  {r['stages']}")
+    return 0
