@@ -1,0 +1,1 @@
+"""The REST transport: thin FastAPI routes over `metacontroller.service.core.Core`."""

@@ -1,0 +1,98 @@
+"""Deployment settings: one typed object, built by `load_settings` (never at import time).
+
+Precedence, highest first: explicit overrides (the CLI's flags, a test's arguments), `METACONTROLLER_*`
+environment variables, a TOML config file, the defaults below.
+"""
+
+import os
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, field_validator
+from pydantic_settings import (
+    BaseSettings,
+    PydanticBaseSettingsSource,
+    SettingsConfigDict,
+    TomlConfigSettingsSource,
+)
+
+CONFIG_FILE_ENV = "METACONTROLLER_CONFIG"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="METACONTROLLER_", extra="forbid", frozen=True)
+
+    host: str = "127.0.0.1"
+    """Interface both servers bind."""
+    http_port: int = Field(8000, ge=0, le=65535)
+    """REST port (0: any free port, reported once bound)."""
+    grpc_port: int = Field(50051, ge=0, le=65535)
+    """gRPC port (0: any free port)."""
+    data_dir: Path = Path("metacontroller-data")
+    """SQLite database, embodiments, demonstrations and adapters live here."""
+    backbone: str = "random"
+    """Backbone directory, or `random` for a small random network (development and tests)."""
+    api_keys: tuple[str, ...] = ()
+    """Accepted API keys (`Authorization: Bearer <key>`); empty: no authentication. Each key sees only what
+    it created. From the environment: a JSON list, e.g. `METACONTROLLER_API_KEYS='["k1","k2"]'`."""
+
+    max_mjcf_bytes: int = Field(1 << 20, gt=0)
+    """Largest MJCF text accepted."""
+    max_upload_bytes: int = Field(32 << 20, gt=0)
+    """Largest request body (NPZ or JSON demonstrations included)."""
+    max_trajectories: int = Field(64, gt=0)
+    """Most trajectories in one demonstrations upload."""
+    max_trajectory_steps: int = Field(5000, gt=0)
+    """Longest accepted trajectory."""
+    min_trajectory_steps: int = Field(10, gt=0)
+    """Shortest accepted trajectory (the model's history window needs a few steps)."""
+    grpc_max_message_bytes: int = Field(64 << 10, gt=0)
+    """Largest gRPC message either way: an observation frame is a few hundred bytes."""
+    max_concurrent_requests: int = Field(64, gt=0)
+    """REST requests / gRPC calls in flight at once; beyond it 429 / RESOURCE_EXHAUSTED."""
+    max_sessions: int = Field(256, gt=0)
+    """Open control sessions at once."""
+    session_idle_seconds: float = Field(900.0, gt=0)
+    """A session unused this long is closed."""
+    adapter_cache_size: int = Field(16, gt=0)
+    """Adapters kept loaded (LRU), each with its demonstrations' features."""
+    job_workers: int = Field(1, gt=0)
+    """Fine-tuning jobs run at once by the in-process runner."""
+    max_queued_jobs: int = Field(32, gt=0)
+    """Queued + running jobs at once; beyond it 429."""
+    job_max_attempts: int = Field(2, gt=0)
+    """A job interrupted by a server stop is restarted until it has run this many times, then failed."""
+    max_finetune_steps: int = Field(20000, gt=0)
+    """Largest `steps` hyperparameter a job may ask for."""
+
+    @field_validator("api_keys")
+    @classmethod
+    def _keys_not_blank(cls, keys: tuple[str, ...]) -> tuple[str, ...]:
+        if any(not k.strip() for k in keys):
+            raise ValueError("API keys must not be blank")
+        return keys
+
+    @classmethod
+    def settings_customise_sources(
+        cls,
+        settings_cls: type[BaseSettings],
+        init_settings: PydanticBaseSettingsSource,
+        env_settings: PydanticBaseSettingsSource,
+        dotenv_settings: PydanticBaseSettingsSource,
+        file_secret_settings: PydanticBaseSettingsSource,
+    ) -> tuple[PydanticBaseSettingsSource, ...]:
+        return init_settings, env_settings, TomlConfigSettingsSource(settings_cls)
+
+
+def load_settings(config_file: Path | None = None, **overrides: Any) -> Settings:
+    """Settings from `overrides` > environment > `config_file` (or `$METACONTROLLER_CONFIG`) > defaults."""
+    path = config_file or (Path(os.environ[CONFIG_FILE_ENV]) if os.environ.get(CONFIG_FILE_ENV) else None)
+    if path is None:
+        return Settings(**overrides)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file {path} does not exist")
+    # A subclass per file: pydantic-settings reads the TOML path from the class's model_config.
+    with_file = type(
+        "FileSettings", (Settings,), {"model_config": {**Settings.model_config, "toml_file": path}}
+    )
+    return with_file(**overrides)

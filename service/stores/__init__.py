@@ -1,0 +1,1 @@
+"""Where the service keeps its state: a registry + job store (SQLite by default) and a blob store (files)."""
