@@ -21,3 +21,19 @@ def rollout_demos(task: str, count: int, steps: int = 40) -> tuple[TaskEnv, list
         qpos, qvel, extras, action = (np.array(column) for column in zip(*rows, strict=True))
         demos.append(SimpleNamespace(qpos=qpos, qvel=qvel, extras=extras, action=action))
     return env, demos
+
+
+def write_dataset(root, task: str, count: int, steps: int = 30) -> None:
+    """A tiny on-disk dataset of random-action trajectories in the project's format."""
+    from metacontroller.model.data.format import Trajectory, TrajectoryMeta, save
+    from metacontroller.model.data.store import trajectory_path
+
+    env, demos = rollout_demos(task, count, steps)
+    for index, d in enumerate(demos):
+        meta = TrajectoryMeta(task=task, embodiment=env.info.embodiment, embodiment_id=env.spec.id,
+                              expert="random", stage=index, seed=index, index=index, steps=steps)  # fmt: skip
+        trajectory = Trajectory(qpos=d.qpos, qvel=d.qvel, extras=d.extras, action=d.action,
+                                reward=np.zeros(steps), init_state=np.zeros(3), meta=meta)  # fmt: skip
+        path = trajectory_path(root, task, index)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save(trajectory, path)

@@ -1,0 +1,238 @@
+"""Episodic meta-training of the backbone on the 31 training tasks (paper Sec. 3.3).
+
+Each step samples B rows; a row picks one training task uniformly and packs as many episodes of it as fit
+in `pack_tokens` tokens. Every embodiment owns an f_s slot, every task an f_m slot. AdamW with linear
+warm-up and polynomial decay, gradient clipping, optional bf16 autocast. The run directory holds a
+resumable checkpoint (written atomically every `checkpoint_every` steps), `metrics.csv` and, at the end,
+the exported backbone. Under `torchrun`, every rank samples its own episodes and gradients are averaged
+(DDP, gloo on CPU, nccl on CUDA).
+"""
+
+import csv
+import hashlib
+import logging
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from metacontroller.model.data.episodes import EpisodeShape, TokenizedTask, sample_episodes, tokenize
+from metacontroller.model.data.store import TaskDataset
+from metacontroller.model.embodiment import Normalizer, StateTokenizer
+from metacontroller.model.nn.config import ModelConfig
+from metacontroller.model.nn.model import MetaController
+from metacontroller.model.suite import TASKS, embodiment_spec
+from metacontroller.model.weights import Backbone, SeenEmbodiment
+from torch.nn.parallel import DistributedDataParallel
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    run_dir: Path = Path("runs/meta")
+    """Checkpoint, metrics and exported backbone go here; an existing checkpoint is resumed."""
+    steps: int = 20_000
+    """Optimizer steps in total (the paper: 200,000 at batch 64)."""
+    batch_size: int = 16
+    """Rows per step and per process (each row packs one or more episodes of one task)."""
+    learning_rate: float = 2e-4
+    warmup: int = 500
+    """Linear warm-up steps."""
+    decay_power: float = 0.9
+    """Polynomial decay of the learning rate to 0 at `steps`."""
+    grad_clip: float = 5.0
+    bf16: bool = False
+    """bf16 autocast (helps on GPUs; slower on this project's CPUs)."""
+    hidden: int = 128
+    blocks: int = 2
+    heads: int = 4
+    lora_rank: int = 16
+    dropout: float = 0.1
+    drop_path: float = 0.1
+    support: int = 4
+    query: int = 4
+    pack_tokens: int = 10
+    tasks: tuple[str, ...] = ()
+    """Training tasks to use (default: every training task that has data)."""
+    datasets: Path | None = None
+    """Dataset root (default: the repository's datasets/)."""
+    checkpoint_every: int = 500
+    log_every: int = 50
+    seed: int = 0
+    device: str = "cpu"
+    """cpu or cuda (under torchrun: cuda:<local rank>)."""
+    threads: int = 0
+    """torch intra-op threads (0: torch's default)."""
+    export: Path | None = None
+    """Also write the final backbone here (e.g. model/weights/shipped)."""
+    half: bool = False
+    """Export the backbone in float16 (half the size; serving upcasts)."""
+
+    def model_config(self, n_embodiments: int, n_tasks: int) -> ModelConfig:
+        return ModelConfig(hidden=self.hidden, heads=self.heads, blocks=self.blocks, lora_rank=self.lora_rank,
+                           dropout=self.dropout, drop_path=self.drop_path,
+                           n_embodiment_slots=n_embodiments, n_task_slots=n_tasks)  # fmt: skip
+
+
+def learning_rate(step: int, config: TrainConfig) -> float:
+    if step < config.warmup:
+        return config.learning_rate * (step + 1) / config.warmup
+    progress = (step - config.warmup) / max(1, config.steps - config.warmup)
+    return config.learning_rate * (1.0 - min(progress, 1.0)) ** config.decay_power
+
+
+@dataclass
+class MetaDataset:
+    """Tokenized training tasks with their slot assignment."""
+
+    tasks: list[TokenizedTask]
+    task_names: list[str]
+    embodiment_names: list[str]
+    task_embodiment: list[int]
+    normalizers: dict[str, Normalizer]
+    digest: str
+    """Hash of every trajectory file used: which data a backbone was trained on."""
+
+    @classmethod
+    def load(cls, names: tuple[str, ...] = (), root: Path | None = None) -> "MetaDataset":
+        names = names or tuple(n for n, info in TASKS.items() if info.split == "train")
+        datasets = {n: TaskDataset(n, root) for n in names}
+        trajectories = {n: list(d) for n, d in datasets.items() if len(d)}
+        digest = hashlib.sha256()
+        for n in sorted(trajectories):
+            for index in datasets[n].indices:
+                digest.update(n.encode() + datasets[n].path(index).read_bytes())
+        if not trajectories:
+            raise FileNotFoundError(f"no training data for {list(names)} under {root or 'datasets/'}")
+        embodiments = sorted({TASKS[n].embodiment for n in trajectories})
+        normalizers = {}
+        for e in embodiments:
+            # One normalizer per embodiment, fitted on all its tasks: the robot's features mean the same thing
+            # whatever the task.
+            spec, tokenizer = embodiment_spec(e), StateTokenizer(embodiment_spec(e))
+            features = [tokenizer(t.qpos, t.qvel, t.extras) for n, ts in trajectories.items()
+                        if TASKS[n].embodiment == e for t in ts]  # fmt: skip
+            normalizers[e] = Normalizer.fit(spec, np.concatenate(features))
+        task_names = sorted(trajectories)
+        tasks = [
+            tokenize(
+                embodiment_spec(TASKS[n].embodiment),
+                trajectories[n],
+                normalizers[TASKS[n].embodiment],
+                stages=[t.meta.stage for t in trajectories[n]],
+            )  # fmt: skip
+            for n in task_names
+        ]
+        task_embodiment = [embodiments.index(TASKS[n].embodiment) for n in task_names]
+        return cls(
+            tasks, task_names, embodiments, task_embodiment, normalizers, "sha256-" + digest.hexdigest()[:32]
+        )
+
+    def sample(self, batch_size: int, shape: EpisodeShape, rng: np.random.Generator):
+        picks = rng.integers(0, len(self.tasks), size=batch_size)
+        return sample_episodes([self.tasks[i] for i in picks], [self.task_embodiment[i] for i in picks],
+                               list(picks), shape, rng)  # fmt: skip
+
+    def backbone(self, model: MetaController, config: ModelConfig, info: dict) -> Backbone:
+        seen = {
+            e: SeenEmbodiment(
+                slot=i,
+                kinds=tuple(int(k) for k in embodiment_spec(e).kind_ids),
+                normalizer=self.normalizers[e].to_dict(),
+            )  # fmt: skip
+            for i, e in enumerate(self.embodiment_names)
+        }
+        tasks = {n: i for i, n in enumerate(self.task_names)}
+        return Backbone(model=model, config=config, hash="", embodiments=seen, tasks=tasks, info=info)
+
+
+def _distributed() -> tuple[int, int]:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return (dist.get_rank(), world) if world > 1 else (0, 1)
+
+
+def _save_checkpoint(path: Path, model, optimizer, step: int) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step}, tmp)
+    os.replace(tmp, path)
+
+
+def train(config: TrainConfig) -> Backbone:
+    rank, world = _distributed()
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    device = torch.device(
+        f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}"
+        if config.device == "cuda" and world > 1
+        else config.device
+    )
+    data = MetaDataset.load(config.tasks, config.datasets)
+    model_config = config.model_config(len(data.embodiment_names), len(data.task_names))
+    torch.manual_seed(config.seed)
+    model = MetaController(model_config).to(device)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.learning_rate, weight_decay=0.0)
+    run_dir = Path(config.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    checkpoint = run_dir / "checkpoint.pt"
+    step = 0
+    if checkpoint.exists():
+        state = torch.load(checkpoint, map_location=device, weights_only=False)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        step = int(state["step"])
+        log.info("resumed %s at step %d", checkpoint, step)
+    trained = DistributedDataParallel(model) if world > 1 else model
+    shape = EpisodeShape(config.support, config.query, model_config.history, config.pack_tokens)
+    # A resumed run continues with fresh (but reproducible) episodes: the seed mixes in step and rank.
+    rng = np.random.default_rng([config.seed, step, rank])
+    metrics = (run_dir / "metrics.csv").open("a", newline="") if rank == 0 else None
+    writer = csv.writer(metrics) if metrics else None
+    if writer and metrics and metrics.tell() == 0:
+        writer.writerow(["step", "loss", "lr", "episodes_per_s", "seconds"])
+    started, losses, episodes = time.perf_counter(), [], 0
+    model.train()
+    while step < config.steps:
+        lr = learning_rate(step, config)
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        batch = data.sample(config.batch_size, shape, rng).to(device)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
+            loss, _ = trained(batch)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+        optimizer.step()
+        step += 1
+        losses.append(loss.item())
+        episodes += config.batch_size * world
+        if writer and (step % config.log_every == 0 or step == config.steps):
+            seconds = time.perf_counter() - started
+            writer.writerow(
+                [step, f"{np.mean(losses):.5f}", f"{lr:.3e}", f"{episodes / seconds:.2f}", f"{seconds:.1f}"]
+            )
+            metrics.flush()
+            log.info(
+                "step %d loss %.4f lr %.2e %.1f episodes/s", step, np.mean(losses), lr, episodes / seconds
+            )
+            losses, episodes, started = [], 0, time.perf_counter()
+        if rank == 0 and (step % config.checkpoint_every == 0 or step == config.steps):
+            _save_checkpoint(checkpoint, model, optimizer, step)
+    if metrics:
+        metrics.close()
+    info = {"steps": step, "tasks": data.task_names, "dataset_hash": data.digest,
+            "train_config": {k: str(v) for k, v in asdict(config).items()}}  # fmt: skip
+    backbone = data.backbone(model.eval().cpu(), model_config, info)
+    if rank == 0:
+        backbone.save(run_dir / "backbone", half=config.half)
+        if config.export:
+            backbone.save(config.export, half=config.half)
+    if world > 1:
+        dist.barrier()
+        dist.destroy_process_group()
+    return backbone

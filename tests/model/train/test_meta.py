@@ -1,0 +1,66 @@
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from metacontroller.model.train.meta import TrainConfig, learning_rate, train
+from metacontroller.model.weights import Backbone
+from support.demos import write_dataset
+
+TASKS = ("pendulum-swingup", "cartpole-balance", "reacher-hard")
+
+
+@pytest.fixture(scope="module")
+def datasets(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("datasets")
+    for task in TASKS:
+        write_dataset(root, task, count=3)
+    return root
+
+
+def tiny(tmp_path: Path, datasets: Path, **overrides) -> TrainConfig:
+    values = dict(run_dir=tmp_path / "run", steps=4, batch_size=3, hidden=32, heads=2, blocks=1, lora_rank=4,
+                  warmup=2, checkpoint_every=2, log_every=2, datasets=datasets, tasks=TASKS,
+                  threads=1)  # fmt: skip
+    return TrainConfig(**{**values, **overrides})
+
+
+def test_schedule_warms_up_then_decays_to_zero():
+    config = TrainConfig(steps=100, warmup=10, learning_rate=1.0)
+    assert learning_rate(0, config) == pytest.approx(0.1)
+    assert learning_rate(9, config) == pytest.approx(1.0)
+    assert learning_rate(55, config) < learning_rate(20, config)
+    assert learning_rate(100, config) == 0.0
+
+
+def test_train_exports_a_loadable_backbone_and_resumes(tmp_path, datasets):
+    backbone = train(tiny(tmp_path, datasets, export=tmp_path / "export"))
+    assert sorted(backbone.tasks) == sorted(TASKS) and set(backbone.embodiments) == {
+        "pendulum",
+        "cartpole",
+        "reacher",
+    }
+    loaded = Backbone.load(tmp_path / "export")
+    assert loaded.hash == backbone.hash and loaded.info["dataset_hash"].startswith("sha256-")
+    rows = list(csv.DictReader((tmp_path / "run" / "metrics.csv").open()))
+    assert [int(r["step"]) for r in rows] == [2, 4]
+    # A second run with more steps resumes from the checkpoint instead of starting over.
+    train(tiny(tmp_path, datasets, steps=6))
+    rows = list(csv.DictReader((tmp_path / "run" / "metrics.csv").open()))
+    assert [int(r["step"]) for r in rows] == [2, 4, 6]
+
+
+@pytest.mark.slow
+def test_torchrun_two_gloo_processes(tmp_path, datasets):
+    script = Path(sys.executable).with_name("metacontroller")
+    command = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
+               str(script), "train", "--run-dir", str(tmp_path / "ddp"), "--steps", "2", "--batch-size", "2",
+               "--hidden", "32", "--heads", "2", "--blocks", "1", "--lora-rank", "4", "--warmup", "1",
+               "--datasets", str(datasets), "--threads", "1", "--tasks", *TASKS]  # fmt: skip
+    out = subprocess.run(
+        command, capture_output=True, text=True, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1"}
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert Backbone.load(tmp_path / "ddp" / "backbone").info["steps"] == 2
