@@ -61,6 +61,11 @@ def demos(count: int = 3, steps: int = 30, seed: int = 0, nq: int = 1, nu: int =
 
 
 @pytest.fixture(scope="session")
+def pendulum_xml() -> str:
+    return PENDULUM_XML
+
+
+@pytest.fixture(scope="session")
 def trained(server, base_url):
     """(embodiment, demonstrations, job, adapter ids) of one fine-tuned pendulum adapter."""
     from metacontroller.client import Client
