@@ -18,6 +18,8 @@ log = logging.getLogger(__name__)
 
 PROGRESS_EVENTS = 100
 """Progress events recorded per job at most (plus the last step): bounds the event log's size."""
+PROGRESS_SECONDS = 2.0
+"""...and at least one every this many seconds, so a long job visibly moves."""
 CANCEL_POLL_SECONDS = 0.2
 """How often a running job re-reads its cancel flag from the store."""
 
@@ -52,12 +54,15 @@ class JobContext:
         self.job = job
         self._stopping = stopping
         self._last_poll = 0.0
+        self._last_event = time.monotonic()
         self._cancelled = False
 
     def emit(self, event: dict[str, Any]) -> None:
         step, total = int(event.get("step", 0)), max(int(event.get("total", 1)), 1)
         every = max(total // PROGRESS_EVENTS, 1)
-        if step % every == 0 or step >= total:
+        now = time.monotonic()
+        if step % every == 0 or step >= total or now - self._last_event > PROGRESS_SECONDS:
+            self._last_event = now
             data = {k: v for k, v in event.items() if isinstance(v, int | float | str | bool)}
             self.store.add_event(self.job.id, "progress", data)
             self.store.update_job(self.job.id, progress=min(step / total, 1.0))

@@ -61,6 +61,12 @@ def demos(count: int = 3, steps: int = 30, seed: int = 0, nq: int = 1, nu: int =
 
 
 @pytest.fixture(scope="session")
+def server_factory(backbone_dir):
+    """`server_factory(data_dir, **settings)`: a started server (the caller stops it)."""
+    return lambda data_dir, **overrides: start_server(data_dir, backbone_dir, **overrides)
+
+
+@pytest.fixture(scope="session")
 def pendulum_xml() -> str:
     return PENDULUM_XML
 
