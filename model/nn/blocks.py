@@ -122,10 +122,11 @@ class Block(nn.Module):
         B, K, L, D = x.shape
         H = self.heads
         qkv = self.qkv(self.ln_1(x.view(B, K * L, D), slot), slot)  # (B, K*L, 3D)
-        qkv = qkv.view(B, K, L, 3, H, D // H).permute(3, 0, 1, 4, 2, 5)  # (3, B, K, H, L, hs)
-        q, k, v = qkv.reshape(3, B, K * H, L, D // H).unbind(0)  # (B, K*H, L, hs) each
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal)  # (B, K*H, L, hs)
-        y = y.view(B, K, H, L, D // H).transpose(2, 3).reshape(B, K * L, D)  # (B, K*L, D)
+        # Strided views straight into SDPA: no head-major copy going in, and its output is already
+        # token-major, so the transpose back is free too.
+        q, k, v = qkv.view(B * K, L, 3, H, D // H).transpose(1, 3).unbind(2)  # (B*K, H, L, hs) each
+        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal)  # (B*K, H, L, hs)
+        y = y.transpose(1, 2).reshape(B, K * L, D)  # (B, K*L, D)
         return dropout(self.out(y, slot), self.dropout, self.training)
 
     def mlp(self, x: torch.Tensor, slot: torch.Tensor | None) -> torch.Tensor:
@@ -135,7 +136,7 @@ class Block(nn.Module):
 
     def forward(self, x: torch.Tensor, slot: torch.Tensor | None = None, mask: torch.Tensor | None = None,
                 causal: bool = False) -> torch.Tensor:
-        """x (B, K, L, D); mask broadcastable to (B, K*heads, L, L), True = may attend."""
+        """x (B, K, L, D); mask broadcastable to (B*K, heads, L, L), True = may attend."""
         B, K, L, D = x.shape
         a = self.attention(x, slot, mask, causal).view(B, K, L, D)
         if self.n_slots and slot is not None:

@@ -112,7 +112,8 @@ class MetaController(nn.Module):
         same = (group.unsqueeze(2) == group.unsqueeze(1)) & (group != -1).unsqueeze(1)  # (B, J, J)
         # A padding token attends to itself only, so no row of the mask is empty (SDPA would give NaN).
         mask = same | torch.eye(J, dtype=torch.bool, device=x.device)
-        z = self.f_s(x.view(B, N * T, J, D), embodiment, mask.unsqueeze(1))  # (B, N*T, J, D)
+        mask = mask.unsqueeze(1).expand(B, N * T, J, J).reshape(B * N * T, 1, J, J)  # (B*N*T, 1, J, J)
+        z = self.f_s(x.view(B, N * T, J, D), embodiment, mask)  # (B, N*T, J, D)
         return z.view(B, N, T, J, D)
 
     def motion(self, z: torch.Tensor, task: torch.Tensor) -> torch.Tensor:

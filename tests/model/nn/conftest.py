@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+
 from metacontroller.model.nn.adapters import adaptive_parameters
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import pytest
 import torch
+from safetensors.torch import load_file, save_file
+
 from metacontroller.model.nn.adapters import (
     EMBODIMENT,
     TASK,
@@ -17,7 +19,6 @@ from metacontroller.model.nn.adapters import (
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
 from metacontroller.model.nn.synthetic import random_batch
-from safetensors.torch import load_file, save_file
 
 
 def test_adaptive_parameters_are_the_papers(model: MetaController) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+
 from metacontroller.model.nn.batch import PAD, EpisodeBatch, TokenLayout
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.inference import StepPolicy, prepare

@@ -6,6 +6,7 @@ from dataclasses import fields
 
 import pytest
 import torch
+
 from metacontroller.model.nn.batch import PAD, EpisodeBatch
 from metacontroller.model.nn.blocks import Block
 from metacontroller.model.nn.config import ModelConfig
