@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import torch
+
 from metacontroller.model.data.episodes import Demo, EpisodeShape, sample_episodes, tokenize
 from metacontroller.model.embodiment import EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError, MetaControllerError
@@ -37,6 +38,8 @@ class FinetuneConfig:
     seed: int = 0
     event_every: int = 10
     """Report progress every this many steps."""
+    select_every: int = 0
+    """With a selector, score a snapshot every this many steps (and at the end); keep the best."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.steps, int) or self.steps < 1:
@@ -69,7 +72,11 @@ def finetune(
     config: FinetuneConfig = FinetuneConfig(),
     on_event: Callable[[dict[str, Any]], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    select: Callable[[Adapter], float] | None = None,
 ) -> Adapter:
+    """Train a new adapter. With `select` (e.g. the mean return on held-out selection states, never the
+    evaluation states), snapshots are scored along the way, the best one is returned and the learning
+    curve is recorded in its metadata."""
     if config.lora_rank not in (None, backbone.config.lora_rank):
         raise InvalidInputError(
             f"lora_rank {config.lora_rank} differs from the backbone's rank {backbone.config.lora_rank}"
@@ -92,6 +99,22 @@ def finetune(
     rng = np.random.default_rng(config.seed)
     shape = EpisodeShape(history=backbone.config.history)
     losses: list[float] = []
+    curve: list[tuple[int, float]] = []
+    best: tuple[float, int, dict[str, torch.Tensor]] | None = None
+
+    def snapshot(step: int) -> Adapter:
+        metadata = {
+            "backbone_hash": backbone.hash,
+            "embodiment_id": spec.id,
+            "task": task,
+            "lora_rank": backbone.config.lora_rank,
+            "num_tokens": spec.num_tokens,
+            "normalizer": data.normalizer.to_dict(),
+            "initialized_from": source,
+            "metrics": {"steps": step, "demonstrations": len(demos)},
+        }
+        return Adapter(tensors=extract_adapter(model, 0, 0), metadata=metadata)
+
     for step in range(1, config.steps + 1):
         if should_stop is not None and should_stop():
             raise FinetuneCancelled(f"cancelled at step {step - 1} of {config.steps}")
@@ -106,20 +129,21 @@ def finetune(
         if on_event is not None and (step % config.event_every == 0 or step == config.steps):
             window = losses[-config.event_every :]
             on_event({"step": step, "total": config.steps, "loss": sum(window) / len(window)})
+        if select is not None and (
+            (config.select_every and step % config.select_every == 0) or step == config.steps
+        ):
+            score = select(snapshot(step))
+            curve.append((step, score))
+            if on_event is not None:
+                on_event({"step": step, "total": config.steps, "selection_score": score})
+            if best is None or score > best[0]:
+                best = (score, step, extract_adapter(model, 0, 0))
     model.eval()
-    metadata = {
-        "backbone_hash": backbone.hash,
-        "embodiment_id": spec.id,
-        "task": task,
-        "lora_rank": backbone.config.lora_rank,
-        "num_tokens": spec.num_tokens,
-        "normalizer": data.normalizer.to_dict(),
-        "initialized_from": source,
-        "metrics": {
-            "steps": config.steps,
-            "final_loss": float(np.mean(losses[-config.event_every :])),
-            "demonstrations": len(demos),
-            "seconds": time.perf_counter() - started,
-        },
-    }
-    return Adapter(tensors=extract_adapter(model, 0, 0), metadata=metadata)
+    adapter = snapshot(config.steps)
+    metrics = adapter.metadata["metrics"]
+    metrics["final_loss"] = float(np.mean(losses[-config.event_every :]))
+    metrics["seconds"] = time.perf_counter() - started
+    if best is not None:
+        adapter.tensors = best[2]
+        metrics.update(selected_step=best[1], selection_score=best[0], curve=curve)
+    return adapter

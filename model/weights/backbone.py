@@ -13,9 +13,10 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from safetensors.torch import load_file, save_file
+
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
-from safetensors.torch import load_file, save_file
 
 SHIPPED = Path(__file__).parent / "shipped"
 """Where the project's own meta-trained backbone is committed."""
@@ -105,3 +106,13 @@ def _atomic(path: Path, write) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     write(str(tmp))
     os.replace(tmp, path)
+
+
+def load_backbone(source: str = "shipped", device: str = "cpu") -> Backbone:
+    """`shipped` (the committed backbone), `random` (untrained, for development) or a directory."""
+    if source == "random":
+        return Backbone.random()
+    directory = SHIPPED if source == "shipped" else Path(source)
+    if not (directory / "config.json").exists():
+        raise FileNotFoundError(f"no backbone at {directory} (expected config.json and model.safetensors)")
+    return Backbone.load(directory, device=device)

@@ -1,13 +1,14 @@
 import numpy as np
 import pytest
 import torch
+from support.demos import rollout_demos
+
 from metacontroller.model.errors import AdapterMismatchError, InvalidDataError, InvalidInputError
 from metacontroller.model.nn.adapters import adaptive_parameters
 from metacontroller.model.policy import AdapterRuntime
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.finetune import FinetuneCancelled, FinetuneConfig, finetune
 from metacontroller.model.weights import Backbone, SeenEmbodiment
-from support.demos import rollout_demos
 
 
 def test_finetune_trains_only_the_adapter_and_serves(tiny_backbone, tmp_path):
@@ -76,3 +77,12 @@ def test_backbone_save_load_round_trip(tiny_backbone, tmp_path):
     assert loaded.hash == digest and loaded.embodiments == tiny_backbone.embodiments
     for k, v in tiny_backbone.model.state_dict().items():
         assert torch.equal(loaded.model.state_dict()[k], v)
+
+
+def test_selection_keeps_the_best_snapshot_and_records_the_curve(tiny_backbone):
+    env, demos = rollout_demos("pendulum-swingup", count=2, steps=20)
+    scores = iter([1.0, 5.0, 2.0])
+    adapter = finetune(tiny_backbone, env.spec, demos, env.name,
+                       FinetuneConfig(steps=3, batch_size=1, select_every=1), select=lambda a: next(scores))  # fmt: skip
+    metrics = adapter.metadata["metrics"]
+    assert metrics["selected_step"] == 2 and metrics["curve"] == [(1, 1.0), (2, 5.0), (3, 2.0)]
