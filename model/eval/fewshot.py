@@ -1,0 +1,81 @@
+"""The few-shot protocol on a suite task: fine-tune on a fixed demo subset, select on the selection
+states, report on the evaluation states (three disjoint seed sets, see model/data/splits.py)."""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from metacontroller.model.data.format import Trajectory
+from metacontroller.model.data.splits import load_splits
+from metacontroller.model.data.store import TaskDataset
+from metacontroller.model.eval.rollout import Rollouts, rollout
+from metacontroller.model.eval.scores import expert_return, normalize
+from metacontroller.model.policy import AdapterRuntime
+from metacontroller.model.suite import TASKS, embodiment_spec
+from metacontroller.model.train.adapter import Adapter
+from metacontroller.model.train.finetune import FinetuneConfig, finetune
+from metacontroller.model.weights import Backbone
+
+
+def demo_ids(shots: int) -> tuple[int, ...]:
+    """The fixed demo subset of a k-shot run (the committed 5- and 3-shot sets, else the first k ids)."""
+    splits = load_splits()
+    fixed = {len(splits.five_shot): splits.five_shot, len(splits.three_shot): splits.three_shot}
+    return fixed.get(shots, tuple(range(shots)))
+
+
+def demonstrations(task: str, ids: tuple[int, ...]) -> list[Trajectory]:
+    dataset = TaskDataset(task)
+    missing = [i for i in ids if i not in dataset.indices]
+    if missing:
+        raise FileNotFoundError(f"{task} lacks demonstrations {missing} (run `metacontroller datagen`)")
+    return [dataset[i] for i in ids]
+
+
+def evaluate(backbone: Backbone, adapter: Adapter, task: str, demos: list[Trajectory], seeds,
+             action_noise: float = 0.0, video=None) -> Rollouts:  # fmt: skip
+    spec = embodiment_spec(TASKS[task].embodiment)
+    runtime = AdapterRuntime(backbone, adapter, spec, demos)
+    return rollout(task, runtime.new_policy(), seeds, action_noise=action_noise, video=video)
+
+
+def finetune_on_task(
+    backbone: Backbone,
+    task: str,
+    shots: int,
+    config: FinetuneConfig,
+    on_event: Callable[[dict[str, Any]], None] | None = None,
+) -> Adapter:
+    """Fine-tune on the k-shot demos; with config.select_every, keep the snapshot with the best mean return
+    on the selection seeds."""
+    ids = demo_ids(shots)
+    demos = demonstrations(task, ids)
+    selection = load_splits().selection_seeds
+
+    def select(candidate: Adapter) -> float:
+        return evaluate(backbone, candidate, task, demos, selection).mean
+
+    spec = embodiment_spec(TASKS[task].embodiment)
+    adapter = finetune(backbone, spec, demos, task, config, on_event=on_event,
+                       select=select if config.select_every else None)  # fmt: skip
+    adapter.metadata["demo_ids"] = list(ids)
+    return adapter
+
+
+@dataclass(frozen=True)
+class Score:
+    task: str
+    returns: Rollouts
+    normalized_mean: float
+    normalized_stderr: float
+    expert: float
+    random: float
+
+
+def score(task: str, returns: Rollouts) -> Score:
+    from metacontroller.model.eval.random_baseline import load_random_returns
+
+    expert, random = expert_return(task), load_random_returns()[task]
+    per_seed = [normalize(r, task, expert, random) for r in returns.returns]
+    stderr = Rollouts(tuple(per_seed), returns.seeds).stderr
+    return Score(task, returns, float(sum(per_seed) / len(per_seed)), stderr, expert, random)

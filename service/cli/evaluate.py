@@ -1,0 +1,60 @@
+"""Evaluate an adapter on its task's 20 evaluation initial states: return and normalized score."""
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class Args:
+    adapter: Path
+    """Adapter file written by `metacontroller finetune`."""
+    backbone: str = "shipped"
+    """`shipped`, `random` or a backbone directory (must be the adapter's)."""
+    seeds: Literal["eval", "selection"] = "eval"
+    """Which fixed initial states."""
+    action_noise: float = 0.0
+    """Uniform action noise as a fraction of each actuator's range (paper: 0.02, 0.05, 0.1)."""
+    video: Path | None = None
+    """Write the first episode as an animated GIF."""
+    output: Path | None = None
+    """JSON result file (a markdown table is written beside it)."""
+
+
+def run(args: Args) -> int:
+    from metacontroller.model.data.splits import load_splits
+    from metacontroller.model.eval.fewshot import demonstrations, evaluate, score
+    from metacontroller.model.train.adapter import Adapter
+    from metacontroller.model.weights import load_backbone
+
+    backbone = load_backbone(args.backbone)
+    adapter = Adapter.load(args.adapter, backbone_hash=backbone.hash)
+    task = adapter.metadata["task"]
+    demos = demonstrations(task, tuple(adapter.metadata.get("demo_ids", range(5))))
+    splits = load_splits()
+    seeds = splits.eval_seeds if args.seeds == "eval" else splits.selection_seeds
+    result = score(task, evaluate(backbone, adapter, task, demos, seeds, args.action_noise, args.video))
+    report = {
+        "task": task,
+        "adapter": str(args.adapter),
+        "seeds": args.seeds,
+        "action_noise": args.action_noise,
+        "return_mean": result.returns.mean,
+        "return_stderr": result.returns.stderr,
+        "normalized_mean": result.normalized_mean,
+        "normalized_stderr": result.normalized_stderr,
+        "expert": result.expert,
+        "random": result.random,
+        "returns": list(result.returns.returns),
+    }
+    print(json.dumps(report))
+    if args.output:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(json.dumps(report, indent=1) + "\n")
+        args.output.with_suffix(".md").write_text(
+            "| task | return | normalized |\n|---|---|---|\n"
+            f"| {task} | {result.returns.mean:.1f} ± {result.returns.stderr:.1f} | "
+            f"{result.normalized_mean:.1f} ± {result.normalized_stderr:.1f} |\n"
+        )
+    return 0
