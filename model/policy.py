@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
+
 from metacontroller.model.data.episodes import Demo, tokenize
 from metacontroller.model.embodiment import ActionCodec, EmbodimentSpec, Normalizer, StateTokenizer
 from metacontroller.model.errors import AdapterMismatchError

@@ -13,6 +13,7 @@ from typing import Protocol
 
 import numpy as np
 import torch
+
 from metacontroller.model.embodiment import ActionCodec, EmbodimentSpec, Normalizer, StateTokenizer
 from metacontroller.model.errors import InvalidDataError
 from metacontroller.model.nn.batch import PAD, EpisodeBatch

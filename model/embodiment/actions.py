@@ -7,6 +7,7 @@ for dm_control's tendon-driven point_mass this recovers the two tendon controls 
 """
 
 import numpy as np
+
 from metacontroller.model.embodiment.spec import EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError
 

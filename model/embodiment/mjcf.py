@@ -12,6 +12,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 
 import mujoco
+
 from metacontroller.model.errors import InvalidMJCFError
 
 MAX_MJCF_BYTES = 1 << 20

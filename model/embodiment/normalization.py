@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from metacontroller.model.embodiment.spec import KIND_IDS, TOKEN_FEATURES, EmbodimentSpec
 
 CLIP = 5.0

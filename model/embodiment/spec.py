@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 import mujoco
 import numpy as np
+
 from metacontroller.model.embodiment.mjcf import compile_mjcf, content_id
 from metacontroller.model.errors import InvalidInputError, UnsupportedEmbodimentError
 

@@ -9,6 +9,7 @@ global token: the task's extras vector, zero-padded to TOKEN_FEATURES.
 
 import mujoco
 import numpy as np
+
 from metacontroller.model.embodiment.spec import TOKEN_FEATURES, EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from metacontroller.model.suite import TASKS, TaskEnv
 
 RANDOM_EPISODES = 20

@@ -1,6 +1,7 @@
 """Acrobot (dm_control): swing the two-link underactuated arm up."""
 
 from dm_control.suite import acrobot
+
 from metacontroller.model.suite._build import environment
 from metacontroller.model.suite.registry import Embodiment, register_embodiment, register_task
 

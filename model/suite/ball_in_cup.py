@@ -3,6 +3,7 @@
 import numpy as np
 from dm_control.suite import ball_in_cup
 from dm_control.utils import rewards
+
 from metacontroller.model.suite._build import environment
 from metacontroller.model.suite.registry import Embodiment, register_embodiment, register_task
 

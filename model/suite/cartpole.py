@@ -1,6 +1,7 @@
 """Cart-pole with one pole (balance, swing-up) and with two poles (dm_control's two_poles)."""
 
 from dm_control.suite import cartpole
+
 from metacontroller.model.suite._build import environment
 from metacontroller.model.suite.registry import Embodiment, register_embodiment, register_task
 

@@ -7,6 +7,7 @@ the same functions score a single state (the dm_control task) or arrays of state
 import numpy as np
 from dm_control.suite import cheetah
 from dm_control.utils import rewards
+
 from metacontroller.model.suite._build import environment
 from metacontroller.model.suite.registry import Embodiment, register_embodiment, register_task
 

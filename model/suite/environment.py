@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from dm_control.rl import control
+
 from metacontroller.model.embodiment.spec import EmbodimentSpec
 from metacontroller.model.suite.registry import EMBODIMENTS, TASKS, embodiment_spec
 

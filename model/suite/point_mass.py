@@ -1,6 +1,7 @@
 """Point mass (dm_control): two slide joints driven through two fixed tendons."""
 
 from dm_control.suite import point_mass
+
 from metacontroller.model.suite._build import environment
 from metacontroller.model.suite.registry import Embodiment, register_embodiment, register_task
 

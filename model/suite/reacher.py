@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 from dm_control.suite import common, reacher
+
 from metacontroller.model.suite._build import environment
 from metacontroller.model.suite.registry import Embodiment, register_embodiment, register_task
 

@@ -11,6 +11,7 @@ from typing import Literal
 
 import numpy as np
 from dm_control.rl import control
+
 from metacontroller.model.embodiment.spec import EmbodimentSpec
 
 Split = Literal["train", "test"]

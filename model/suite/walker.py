@@ -2,6 +2,7 @@
 
 from dm_control.suite import walker
 from dm_control.utils import rewards
+
 from metacontroller.model.suite._build import environment
 from metacontroller.model.suite.registry import Embodiment, register_embodiment, register_task
 

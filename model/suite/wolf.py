@@ -3,6 +3,7 @@
 from pathlib import Path
 
 from dm_control.suite import common, walker
+
 from metacontroller.model.suite._build import environment
 from metacontroller.model.suite.registry import Embodiment, register_embodiment, register_task
 

@@ -12,9 +12,10 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from metacontroller.model.errors import AdapterMismatchError
 from safetensors import SafetensorError
 from safetensors.torch import load_file, safe_open, save_file
+
+from metacontroller.model.errors import AdapterMismatchError
 
 FORMAT = "metacontroller.adapter/v1"
 METADATA_KEY = "metacontroller.adapter"

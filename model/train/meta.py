@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel
+
 from metacontroller.model.data.episodes import EpisodeShape, TokenizedTask, sample_episodes, tokenize
 from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.embodiment import Normalizer, StateTokenizer
@@ -26,7 +28,6 @@ from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
 from metacontroller.model.suite import TASKS, embodiment_spec
 from metacontroller.model.weights import Backbone, SeenEmbodiment
-from torch.nn.parallel import DistributedDataParallel
 
 log = logging.getLogger(__name__)
 

@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
+from support.robots import coupled_tendon_robot
+
 from metacontroller.model.embodiment import ActionCodec, EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.suite import EMBODIMENTS, embodiment_spec
-from support.robots import coupled_tendon_robot
 
 
 @pytest.mark.parametrize("name", sorted(EMBODIMENTS))

@@ -1,9 +1,10 @@
 import pytest
+from support.robots import hopper_with_long_foot, reacher
+
 from metacontroller.model.embodiment import EmbodimentSpec
 from metacontroller.model.embodiment.mjcf import MAX_MJCF_BYTES
 from metacontroller.model.errors import InvalidInputError, InvalidMJCFError, UnsupportedEmbodimentError
 from metacontroller.model.suite import EMBODIMENTS, embodiment_spec
-from support.robots import hopper_with_long_foot, reacher
 
 # REFERENCE.md's per-embodiment token counts J (the global extras token included).
 PAPER_TOKENS = {

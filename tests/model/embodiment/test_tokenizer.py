@@ -2,10 +2,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from support.robots import reacher
+
 from metacontroller.model.embodiment import EmbodimentSpec, Normalizer, StateTokenizer
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.suite import EMBODIMENTS, embodiment_spec
-from support.robots import reacher
 
 angles = st.floats(-3.0, 3.0)
 

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from metacontroller.model.embodiment import StateTokenizer
 from metacontroller.model.eval.random_baseline import load_random_returns
 from metacontroller.model.suite import ACTION_REPEAT, EPISODE_STEPS, TASKS, TaskEnv

@@ -1,4 +1,5 @@
 import pytest
+
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.weights import Backbone
 

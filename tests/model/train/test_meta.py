@@ -5,9 +5,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from support.demos import write_dataset
+
 from metacontroller.model.train.meta import TrainConfig, learning_rate, train
 from metacontroller.model.weights import Backbone
-from support.demos import write_dataset
 
 TASKS = ("pendulum-swingup", "cartpole-balance", "reacher-hard")
 
