@@ -69,7 +69,9 @@ def step_latency(config: ModelConfig, J: int = 16, support_keys: int = 2500, ste
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=3, help="timed training steps per measurement")
+    parser.add_argument("--threads", type=int, default=torch.get_num_threads(), help="torch CPU threads")
     args = parser.parse_args()
+    torch.set_num_threads(args.threads)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     log.info("threads=%d, batch 16 x (4 support + 4 query) x 10 steps x 10 joints", torch.get_num_threads())
     for hidden, blocks in [(128, 2), (128, 3), (256, 3)]:
@@ -78,11 +80,10 @@ def main() -> None:
             rate = throughput(config, steps=args.steps, bf16=bf16)
             log.info("hidden %d x %d blocks, %s: %.1f episodes/s", hidden, blocks,
                      "bf16 autocast" if bf16 else "fp32", rate)
-    for threads in sorted({1, torch.get_num_threads()}):
-        torch.set_num_threads(threads)  # B=1 serving is latency-bound; one thread avoids OpenMP barriers
-        latency = step_latency(ModelConfig(hidden=128, blocks=2))
-        log.info("StepPolicy.step, hidden 128 x 2 blocks, J=16, 2,500 demo keys, %d thread(s): %.2f ms",
-                 threads, latency * 1e3)
+    torch.set_num_threads(1)  # B=1 serving is latency-bound; one thread avoids OpenMP barrier waits
+    latency = step_latency(ModelConfig(hidden=128, blocks=2))
+    log.info("StepPolicy.step, hidden 128 x 2 blocks, J=16, 2,500 demo keys, 1 thread: %.2f ms",
+             latency * 1e3)
 
 if __name__ == "__main__":
     main()
