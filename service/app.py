@@ -7,6 +7,7 @@ import time
 
 import uvicorn
 from grpc_health.v1 import health
+
 from metacontroller.service.core import Core
 from metacontroller.service.grpc_server import create_server, set_serving
 from metacontroller.service.jobs import ThreadJobRunner
@@ -40,6 +41,8 @@ class Server:
         )
         # Bind the REST socket here, so the port is known (and taken) before anything starts.
         self._socket = socket.create_server((settings.host, settings.http_port))
+        # Accepted sockets inherit this: without it, Nagle + delayed ACK add ~40 ms to every small response.
+        self._socket.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.http_port: int = self._socket.getsockname()[1]
         config = uvicorn.Config(
             create_app(self.core), log_level="warning", lifespan="off", timeout_graceful_shutdown=5

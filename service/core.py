@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from metacontroller.model.data.format import save
 from metacontroller.model.embodiment import EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from metacontroller.model.data.format import DTYPES, Trajectory, TrajectoryMeta
 from metacontroller.model.data.validate import validate
 from metacontroller.model.embodiment import EmbodimentSpec

@@ -4,6 +4,7 @@ Each transport has a single handler that calls `status_for(error)`; nothing else
 """
 
 import grpc
+
 from metacontroller.model.errors import InvalidInputError, MetaControllerError
 
 

@@ -9,6 +9,7 @@ from typing import Any
 import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
+
 from metacontroller.model.errors import MetaControllerError
 from metacontroller.service.core import Core
 from metacontroller.service.errors import status_for

@@ -2,9 +2,10 @@
 
 from collections.abc import Callable
 
-from metacontroller.service.stores.records import JOB_STATUSES, JobStatus
 from prometheus_client import CollectorRegistry, Gauge, Histogram, generate_latest
 from prometheus_client.core import GaugeMetricFamily
+
+from metacontroller.service.stores.records import JOB_STATUSES, JobStatus
 
 JobCounts = Callable[[tuple[JobStatus, ...]], dict[JobStatus, int]]
 LATENCY_BUCKETS = (0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 10.0)

@@ -1,6 +1,7 @@
 """The FastAPI application factory."""
 
 from fastapi import FastAPI
+
 from metacontroller.service.core import Core
 from metacontroller.service.rest import adapters, embodiments, finetune, health, sessions
 from metacontroller.service.rest.errors import install_error_handlers

@@ -4,6 +4,7 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
 from metacontroller.service.core import Core
 
 _bearer = HTTPBearer(auto_error=False)  # declares the scheme in OpenAPI; Core decides what is required

@@ -3,6 +3,10 @@
 from typing import Any
 
 from fastapi import APIRouter, Request, status
+from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
+from starlette.datastructures import UploadFile
+
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.service.rest.deps import CoreDep, OwnerDep
 from metacontroller.service.rest.schemas import (
@@ -11,9 +15,6 @@ from metacontroller.service.rest.schemas import (
     EmbodimentCreate,
     EmbodimentPublic,
 )
-from pydantic import ValidationError
-from starlette.concurrency import run_in_threadpool
-from starlette.datastructures import UploadFile
 
 router = APIRouter(prefix="/v1/embodiments", tags=["embodiments"])
 

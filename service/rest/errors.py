@@ -5,6 +5,7 @@ import logging
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+
 from metacontroller.model.errors import InvalidInputError, MetaControllerError
 from metacontroller.service.errors import status_for
 

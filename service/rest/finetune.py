@@ -1,6 +1,7 @@
 """/v1/finetune/jobs: create, list, get, cancel, events (OpenAI-like)."""
 
 from fastapi import APIRouter, Query, status
+
 from metacontroller.service.rest.deps import CoreDep, OwnerDep
 from metacontroller.service.rest.schemas import JobCreate, JobEventPublic, JobPublic
 

@@ -2,8 +2,9 @@
 
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse, Response
-from metacontroller.service.rest.deps import CoreDep, OwnerDep
 from prometheus_client import CONTENT_TYPE_LATEST
+
+from metacontroller.service.rest.deps import CoreDep, OwnerDep
 
 router = APIRouter(tags=["health"])
 

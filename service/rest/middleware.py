@@ -2,10 +2,11 @@
 
 import time
 
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
 from metacontroller.service.errors import PayloadTooLargeError, ResourceExhaustedError
 from metacontroller.service.metrics import Metrics
 from metacontroller.service.rest.errors import error_response
-from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 UNLIMITED_PATHS = ("/healthz", "/readyz", "/metrics")
 """Probes and scrapes are never refused for load: they must answer when the server is busiest."""

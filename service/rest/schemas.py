@@ -2,6 +2,8 @@
 
 from typing import Any, Literal
 
+from pydantic import BaseModel, ConfigDict, Field
+
 from metacontroller.model.embodiment import EmbodimentSpec
 from metacontroller.service.runtime import Session
 from metacontroller.service.stores.records import (
@@ -11,7 +13,6 @@ from metacontroller.service.stores.records import (
     JobEvent,
     JobRecord,
 )
-from pydantic import BaseModel, ConfigDict, Field
 
 
 class _Strict(BaseModel):

@@ -2,6 +2,7 @@
 
 from fastapi import APIRouter, status
 from fastapi.responses import Response
+
 from metacontroller.service.rest.deps import CoreDep, OwnerDep
 from metacontroller.service.rest.schemas import ActRequest, ActResponse, SessionCreate, SessionPublic
 

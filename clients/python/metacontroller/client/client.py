@@ -10,6 +10,7 @@ from typing import Any
 import grpc
 import httpx
 import numpy as np
+
 from metacontroller.client.errors import ApiError
 from metacontroller.client.session import STEP_TIMEOUT_SECONDS, Session, SessionSpec, _json
 from metacontroller.v1 import controller_pb2, controller_pb2_grpc

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import grpc
 import httpx
 import numpy as np
+
 from metacontroller.client.errors import ApiError
 from metacontroller.v1 import controller_pb2, controller_pb2_grpc
 
