@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from metacontroller.model.errors import InvalidDataError
 
 FORMAT_VERSION = 1

@@ -1,6 +1,7 @@
 """Check a trajectory against its embodiment and task; every message names the file, array and step."""
 
 import numpy as np
+
 from metacontroller.model.data.format import Trajectory
 from metacontroller.model.embodiment.spec import EmbodimentSpec
 from metacontroller.model.errors import InvalidDataError

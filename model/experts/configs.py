@@ -26,17 +26,27 @@ _BY_EMBODIMENT = {
     "ball_in_cup": PlannerConfig(samples=128, horizon=25, knots=5, noise=0.5),
     "cartpole": PlannerConfig(samples=64, horizon=50, knots=5),
     "cartpole_two": PlannerConfig(samples=128, horizon=50, knots=6),
-    "cheetah": PlannerConfig(samples=128, horizon=20, knots=4, noise=0.4),
-    "hopper": PlannerConfig(samples=128, horizon=20, knots=4, noise=0.4, uniform_fraction=0.1),
+    # Gait-rate control needs more knots; cheetah rollouts are cheap (one physics step per frame).
+    "cheetah": PlannerConfig(samples=768, horizon=20, knots=8, noise=0.5),
+    "hopper": PlannerConfig(samples=128, horizon=40, knots=5, noise=0.4),
     "pendulum": PlannerConfig(samples=64, horizon=50, knots=5),
     "point_mass": PlannerConfig(samples=64, horizon=25),
-    "walker": PlannerConfig(samples=96, horizon=16, knots=4, noise=0.4, uniform_fraction=0.25),
-    "wolf": PlannerConfig(samples=96, horizon=16, knots=4, noise=0.4, uniform_fraction=0.25),
+    # Balance needs a 1.5 s look-ahead; a 2x coarser planning timestep pays for it.
+    "walker": PlannerConfig(samples=192, horizon=30, knots=6, noise=0.4, uniform_fraction=0.1, coarsen=2),
+    "wolf": PlannerConfig(samples=144, horizon=20, knots=5, noise=0.4, uniform_fraction=0.1, coarsen=2),
 }
 _BY_TASK = {
     "cartpole-swingup": PlannerConfig(samples=128, horizon=50, knots=5),
     "pendulum-spin": PlannerConfig(samples=32, horizon=25),
 }
+
+
+DEFAULT_KIND: dict[str, ExpertKind] = {"cheetah": "cem", "walker": "cem", "wolf": "cem"}
+"""Embodiment -> the expert kind that measured best on it (MPPI elsewhere)."""
+
+
+def default_kind(task: str) -> ExpertKind:
+    return DEFAULT_KIND.get(TASKS[task].embodiment, "mppi")
 
 
 def base_config(task: str) -> PlannerConfig:

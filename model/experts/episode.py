@@ -5,6 +5,7 @@ import zlib
 from dataclasses import asdict
 
 import numpy as np
+
 from metacontroller.model.data.format import Trajectory, TrajectoryMeta
 from metacontroller.model.experts.configs import KINDS, ExpertKind, planner_config, stage_of
 from metacontroller.model.experts.planner import SamplingPlanner

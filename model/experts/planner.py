@@ -12,11 +12,12 @@ from typing import Literal
 
 import mujoco
 import numpy as np
+from mujoco import rollout
+
 from metacontroller.model.experts.probes import PlanningModel
 from metacontroller.model.experts.rewards import REWARDS
 from metacontroller.model.experts.shaping import SHAPING
 from metacontroller.model.suite import ACTION_REPEAT, TaskEnv
-from mujoco import rollout
 
 Method = Literal["mppi", "cem"]
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -44,6 +45,8 @@ class PlannerConfig:
     """Fraction of samples drawn uniformly from the control range."""
     replan_every: int = 2
     """Control steps between replannings."""
+    coarsen: int = 1
+    """Plan with a physics timestep this many times the task's (fewer, cheaper steps; a longer horizon)."""
 
     def scaled(self, budget: float) -> "PlannerConfig":
         """The same planner with `budget` times the samples (a weaker or stronger expert)."""
@@ -62,7 +65,11 @@ class SamplingPlanner:
         self.low, self.high = env.action_bounds()
         model = env.physics.model.ptr
         # Physics steps per environment step, and per control step (the action is held for both frames).
-        self.frame = round(env.env.control_timestep() / model.opt.timestep)
+        self.frame = round(env.env.control_timestep() / (model.opt.timestep * config.coarsen))
+        planned = self.frame * config.coarsen * model.opt.timestep
+        if self.frame < 1 or abs(planned - env.env.control_timestep()) > 1e-9:
+            raise ValueError(f"coarsen={config.coarsen} does not divide the control step of {env.name}")
+        self.planning.model.opt.timestep = model.opt.timestep * config.coarsen
         self.per_control = ACTION_REPEAT * self.frame
         times = np.linspace(0, config.horizon - 1, config.knots)
         self.knot_times = times

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
 from metacontroller.model.suite import TaskEnv
 
 S = mujoco.mjtSensor

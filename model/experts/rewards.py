@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 from dm_control.utils import rewards
+
 from metacontroller.model.experts.probes import PlanningModel
 from metacontroller.model.suite import ball_in_cup as cup
 from metacontroller.model.suite import cheetah, hopper, pendulum, walker

@@ -2,6 +2,7 @@
 include them. Same signature as the vectorized rewards."""
 
 import numpy as np
+
 from metacontroller.model.experts.probes import PlanningModel
 from metacontroller.model.experts.rewards import Readings, RewardFn
 

@@ -16,8 +16,8 @@ class Args:
     """Task to generate (see `metacontroller suite list`)."""
     all: bool = False
     """Every task: cheap held-out demos, cheap training tasks, heavy held-out, then heavy training."""
-    expert: Literal["mppi", "cem"] = "mppi"
-    """Expert kind: MPPI or CEM sampling-based MPC on the true simulator."""
+    expert: Literal["mppi", "cem"] | None = None
+    """Expert kind: MPPI or CEM sampling-based MPC on the true simulator (default: the task's best)."""
     episodes: int | None = None
     """Trajectories per task (default: 15 for held-out tasks, 30 for training tasks)."""
     workers: int = 2
@@ -53,9 +53,11 @@ def run(args: Args) -> int:
     import logging
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    from metacontroller.model.data.store import datasets_root, trajectory_path
-    from metacontroller.model.suite import TASKS
     from tqdm import tqdm
+
+    from metacontroller.model.data.store import datasets_root, trajectory_path
+    from metacontroller.model.experts.configs import default_kind
+    from metacontroller.model.suite import TASKS
 
     logging.getLogger("absl").setLevel(logging.ERROR)  # dm_control's cheetah settotalmass warning
     if args.all == (args.task is not None):
@@ -69,7 +71,8 @@ def run(args: Args) -> int:
     jobs = []
     for task in tasks:
         count = args.episodes or (15 if TASKS[task].split == "test" else 30)
-        jobs += [(task, i, args.expert, args.steps, root) for i in range(count)
+        kind = args.expert or default_kind(task)
+        jobs += [(task, i, kind, args.steps, root) for i in range(count)
                  if not trajectory_path(root, task, i).exists()]
     print(f"datagen: {len(jobs)} trajectories to generate into {root} ({args.workers} workers)", flush=True)
     if not jobs:

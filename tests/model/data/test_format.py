@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from metacontroller.model.data.format import Trajectory, TrajectoryMeta, load, read_meta, save
 from metacontroller.model.data.store import TaskDataset, trajectory_path
 from metacontroller.model.data.validate import validate

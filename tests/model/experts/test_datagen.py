@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+
 from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.experts.episode import expert_episode
 from metacontroller.model.suite import embodiment_spec

@@ -3,6 +3,7 @@
 import mujoco
 import numpy as np
 import pytest
+
 from metacontroller.model.experts.probes import PlanningModel
 from metacontroller.model.experts.rewards import REWARDS
 from metacontroller.model.suite import TASKS, TaskEnv
