@@ -70,6 +70,6 @@ def compile_mjcf(xml: str | bytes, assets: Mapping[str, bytes] | None = None) ->
     return canonical, model
 
 
-def content_id(canonical_xml: str) -> str:
-    """Stable embodiment id: a hash of the canonical XML."""
-    return "emb-" + hashlib.sha256(canonical_xml.encode()).hexdigest()[:16]
+def content_id(canonical_xml: str, extras_dim: int = 0) -> str:
+    """Stable embodiment id: a hash of the canonical XML and the extras size (which adds a token)."""
+    return "emb-" + hashlib.sha256(f"{canonical_xml}\0extras={extras_dim}".encode()).hexdigest()[:16]

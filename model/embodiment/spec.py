@@ -126,7 +126,7 @@ class EmbodimentSpec:
                 )
             )
         return cls(
-            id=content_id(canonical),
+            id=content_id(canonical, extras_dim),
             name=name or model.names[: model.names.find(b"\0")].decode() or "robot",
             mjcf=canonical,
             nq=model.nq,

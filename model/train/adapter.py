@@ -6,7 +6,6 @@ training metrics. Written atomically, so a reader never sees a partial file.
 """
 
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -15,7 +14,8 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, safe_open, save_file
 
-from metacontroller.model.errors import AdapterMismatchError
+from metacontroller.model.atomic import write_atomically
+from metacontroller.model.errors import AdapterMismatchError, InvalidDataError
 
 FORMAT = "metacontroller.adapter/v1"
 METADATA_KEY = "metacontroller.adapter"
@@ -34,9 +34,8 @@ class Adapter:
     def save(self, path: str | Path) -> None:
         path = Path(path)
         header = {METADATA_KEY: json.dumps({"format": FORMAT, **self.metadata})}
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        save_file({k: v.contiguous() for k, v in self.tensors.items()}, str(tmp), metadata=header)
-        os.replace(tmp, path)
+        tensors = {k: v.contiguous() for k, v in self.tensors.items()}
+        write_atomically(path, lambda tmp: save_file(tensors, tmp, metadata=header))
 
     @classmethod
     def load(cls, path: str | Path, backbone_hash: str | None = None) -> "Adapter":
@@ -55,10 +54,13 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
         with safe_open(str(path), framework="pt") as f:
             header = f.metadata() or {}
     except (SafetensorError, OSError) as e:
-        raise AdapterMismatchError(f"{Path(path).name} is not a readable safetensors file: {e}") from None
+        raise InvalidDataError(f"{Path(path).name} is not a readable safetensors file: {e}") from None
     if METADATA_KEY not in header:
-        raise AdapterMismatchError(f"{Path(path).name} has no {METADATA_KEY!r} metadata: not an adapter")
-    metadata = json.loads(header[METADATA_KEY])
-    if metadata.pop("format", None) != FORMAT:
-        raise AdapterMismatchError(f"{Path(path).name} is not in format {FORMAT}")
+        raise InvalidDataError(f"{Path(path).name} has no {METADATA_KEY!r} metadata: not an adapter")
+    try:
+        metadata = json.loads(header[METADATA_KEY])
+    except json.JSONDecodeError as e:
+        raise InvalidDataError(f"{Path(path).name} has corrupt adapter metadata: {e}") from None
+    if not isinstance(metadata, dict) or metadata.pop("format", None) != FORMAT:
+        raise InvalidDataError(f"{Path(path).name} is not in format {FORMAT}")
     return metadata

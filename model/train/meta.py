@@ -21,6 +21,7 @@ import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
+from metacontroller.model.atomic import write_atomically
 from metacontroller.model.data.episodes import EpisodeShape, TokenizedTask, sample_episodes, tokenize
 from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.embodiment import Normalizer, StateTokenizer
@@ -159,9 +160,8 @@ def _distributed() -> tuple[int, int]:
 
 
 def _save_checkpoint(path: Path, model, optimizer, step: int) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step}, tmp)
-    os.replace(tmp, path)
+    state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step}
+    write_atomically(path, lambda tmp: torch.save(state, tmp))
 
 
 def train(config: TrainConfig) -> Backbone:

@@ -7,7 +7,6 @@ weights file identifies the backbone; every adapter records it and is refused by
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -15,6 +14,7 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
+from metacontroller.model.atomic import write_atomically
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
 
@@ -88,8 +88,10 @@ class Backbone:
             "info": self.info,
         }
         weights = directory / "model.safetensors"
-        _atomic(weights, lambda tmp: save_file(state, tmp))
-        _atomic(directory / "config.json", lambda tmp: Path(tmp).write_text(json.dumps(meta, indent=1)))
+        write_atomically(weights, lambda tmp: save_file(state, tmp))
+        write_atomically(
+            directory / "config.json", lambda tmp: Path(tmp).write_text(json.dumps(meta, indent=1))
+        )
         self.hash = file_hash(weights)
         return self.hash
 
@@ -100,12 +102,6 @@ def file_hash(path: Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             digest.update(chunk)
     return "sha256-" + digest.hexdigest()[:32]
-
-
-def _atomic(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    write(str(tmp))
-    os.replace(tmp, path)
 
 
 def load_backbone(source: str = "shipped", device: str = "cpu") -> Backbone:

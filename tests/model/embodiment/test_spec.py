@@ -122,3 +122,7 @@ def test_bad_mjcf_gets_a_typed_error_naming_the_fault(xml, error, message):
 def test_too_many_extras_is_refused():
     with pytest.raises(InvalidInputError, match="extras_dim must be in"):
         EmbodimentSpec.from_mjcf(reacher(2), extras_dim=4)
+
+
+def test_extras_size_is_part_of_the_identity():
+    assert EmbodimentSpec.from_mjcf(reacher(2)).id != EmbodimentSpec.from_mjcf(reacher(2), extras_dim=2).id

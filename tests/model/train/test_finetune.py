@@ -44,7 +44,7 @@ def test_adapter_from_another_backbone_is_refused(tiny_backbone, tmp_path):
     with pytest.raises(AdapterMismatchError, match="trained on backbone"):
         Adapter.load(tmp_path / "a.safetensors", backbone_hash="sha256-other")
     (tmp_path / "junk.safetensors").write_bytes(b"not a safetensors file")
-    with pytest.raises(AdapterMismatchError, match="not a readable safetensors file"):
+    with pytest.raises(InvalidDataError, match="not a readable safetensors file"):
         Adapter.load(tmp_path / "junk.safetensors")
 
 
@@ -82,7 +82,7 @@ def test_backbone_save_load_round_trip(tiny_backbone, tmp_path):
 def test_selection_keeps_the_best_snapshot_and_records_the_curve(tiny_backbone):
     env, demos = rollout_demos("pendulum-swingup", count=2, steps=20)
     scores = iter([1.0, 5.0, 2.0])
-    adapter = finetune(tiny_backbone, env.spec, demos, env.name,
-                       FinetuneConfig(steps=3, batch_size=1, select_every=1), select=lambda a: next(scores))  # fmt: skip
+    config = FinetuneConfig(steps=3, batch_size=1, select_every=1)
+    adapter = finetune(tiny_backbone, env.spec, demos, env.name, config, select=lambda a: next(scores))
     metrics = adapter.metadata["metrics"]
     assert metrics["selected_step"] == 2 and metrics["curve"] == [(1, 1.0), (2, 5.0), (3, 2.0)]
