@@ -68,7 +68,7 @@ def step_latency(config: ModelConfig, J: int = 16, support_keys: int = 2500, ste
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--steps", type=int, default=3, help="timed training steps per measurement")
+    parser.add_argument("--steps", type=int, default=2, help="timed training steps per measurement")
     parser.add_argument("--threads", type=int, default=torch.get_num_threads(), help="torch CPU threads")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
