@@ -21,9 +21,15 @@ def _torso_height(scale: float) -> RewardFn:
     return lambda r, ctrl, pm: scale * np.clip(r["pos:torso"][..., 2], 0.0, 1.3)
 
 
-def _hopper_height(r: Readings, ctrl: np.ndarray, pm: PlanningModel) -> np.ndarray:
-    """Hopper: the true standing term is an indicator of torso-over-foot height >= 0.6 m."""
-    return 0.5 * np.clip(r["com:torso"][..., 2] - r["com:foot"][..., 2], 0.0, 0.7)
+def _hopper(direction: float) -> RewardFn:
+    """Hopper: the true standing term is an indicator of torso-over-foot height >= 0.6 m, and the hop
+    rewards are zero until the hopper already moves; slope toward both (direction 0: stand still)."""
+
+    def shaping(r: Readings, ctrl: np.ndarray, pm: PlanningModel) -> np.ndarray:
+        height = np.clip(r["com:torso"][..., 2] - r["com:foot"][..., 2], 0.0, 0.7)
+        return 0.5 * height + 0.2 * np.clip(direction * r["linvel:torso"][..., 0], -1.0, 2.0)
+
+    return shaping
 
 
 def _cart_drift(r: Readings, ctrl: np.ndarray, pm: PlanningModel) -> np.ndarray:
@@ -41,9 +47,9 @@ SHAPING: dict[str, RewardFn] = {
     "cartpole-balance": _cart_drift,
     "cartpole-swingup": _cart_drift,
     "cartpole_two-poles": _cart_drift,
-    "hopper-hop": _hopper_height,
-    "hopper-hop_backwards": _hopper_height,
-    "hopper-stand": _hopper_height,
+    "hopper-hop": _hopper(1.0),
+    "hopper-hop_backwards": _hopper(-1.0),
+    "hopper-stand": _hopper(0.0),
     "pendulum-swingup": _pole_up,
     "point_mass-easy": _distance("geom:target", "geom:pointmass", 1.0),
     "reacher-hard": _distance("geom:target", "geom:finger", 2.0, slice(0, 2)),

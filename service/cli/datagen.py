@@ -8,6 +8,8 @@ from typing import Literal
 LIGHT = ("acrobot", "ball_in_cup", "cartpole", "cartpole_two", "pendulum", "point_mass", "reacher",
          "reacher_three", "reacher_four")
 """Embodiments whose episodes take seconds, generated before the walkers, hoppers, cheetahs and wolves."""
+WEAK = ("hopper-hop", "hopper-hop_backwards", "walker-run")
+"""Tasks where the planner is still far from expert (measured); generated last within their tier."""
 
 
 @dataclass(frozen=True)
@@ -35,7 +37,7 @@ def _order(tasks: list[str]) -> list[str]:
         info = TASKS[name]
         return (0 if info.embodiment in LIGHT else 2) + (0 if info.split == "test" else 1)
 
-    return sorted(tasks, key=lambda name: (tier(name), name))
+    return sorted(tasks, key=lambda name: (tier(name), name in WEAK, name))
 
 
 def _generate(job: tuple[str, int, str, int, Path]) -> tuple[str, int, float, float]:
