@@ -25,7 +25,7 @@ _BY_EMBODIMENT = {
     "acrobot": PlannerConfig(samples=128, horizon=60, knots=6),
     "ball_in_cup": PlannerConfig(samples=128, horizon=25, knots=5, noise=0.5),
     "cartpole": PlannerConfig(samples=64, horizon=50, knots=5),
-    "cartpole_two": PlannerConfig(samples=128, horizon=50, knots=6),
+    "cartpole_two": PlannerConfig(samples=256, horizon=75, knots=8, noise=0.4),
     # Gait-rate control needs more knots; cheetah rollouts are cheap (one physics step per frame).
     "cheetah": PlannerConfig(samples=768, horizon=20, knots=8, noise=0.5),
     "hopper": PlannerConfig(samples=128, horizon=40, knots=5, noise=0.4),
