@@ -21,6 +21,8 @@ COMMANDS = {
     "train": "Meta-train the backbone.",
     "finetune": "Fine-tune an adapter on a few demonstrations.",
     "evaluate": "Evaluate an adapter on a task's evaluation states.",
+    "metamorph": "Meta-train the MetaMorph baseline (for table1).",
+    "table1": "Reproduce the paper's Table 1: ours vs. FS-DT and MetaMorph on the held-out tasks.",
     "bench": "Benchmark action latency and fine-tuning time.",
 }
 

@@ -1,0 +1,303 @@
+"""The paper's Table 1: k-shot behaviour cloning on the 8 held-out tasks, ours against the baselines.
+
+For each (method, task): train on the task's fixed k-shot demonstrations (ours: `finetune_on_task`; the
+baselines: their own training), select snapshots on the selection states, report the return on the
+evaluation states and its normalized score. Every finished cell is cached as
+RESULTS/table1-<k>shot/<method>/<task>.json together with the settings and weights that produced it, so an
+interrupted run resumes and a run with other settings recomputes. The table itself is written as
+RESULTS/table1-<k>shot.json and .md.
+"""
+
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from metacontroller.model.atomic import write_atomically
+from metacontroller.model.data.splits import load_splits
+from metacontroller.model.data.store import TaskDataset
+from metacontroller.model.errors import InvalidInputError
+from metacontroller.model.eval.baselines.common import FitConfig
+from metacontroller.model.eval.baselines.fsdt import FSDTConfig, train_fsdt
+from metacontroller.model.eval.baselines.metamorph import (
+    FinetuneMode,
+    MetaMorphCheckpoint,
+    finetune_metamorph,
+)
+from metacontroller.model.eval.fewshot import demo_ids, demonstrations, evaluate, finetune_on_task, score
+from metacontroller.model.eval.rollout import Controller, Rollouts, rollout
+from metacontroller.model.suite import TASKS, embodiment_spec
+from metacontroller.model.train.finetune import FinetuneConfig
+from metacontroller.model.weights import Backbone, load_backbone
+
+METHODS = {"fsdt": "FS-DT", "metamorph": "MetaMorph", "ours": "Ours"}
+"""Method id -> row label, in the paper's row order."""
+HELD_OUT = ("hopper-hop", "hopper-hop_backwards", "hopper-stand", "wolf-walk", "wolf-run",
+            "reacher_four-easy", "reacher_four-hard", "walker-walk_backwards")  # fmt: skip
+"""The paper's column order."""
+COLUMNS = ("hopper hop", "hopper hop-bwd.", "hopper stand", "wolf walk", "wolf run", "reacher-four easy",
+           "reacher-four hard", "walker walk-bwd.")  # fmt: skip
+PAPER: dict[int, dict[str, tuple[tuple[float, float], ...]]] = {
+    5: {  # paper Table 1
+        "fsdt": ((1.6, 1.5), (56.9, 6.2), (9.8, 0.9), (44.7, 10.8), (35.8, 7.2), (-0.7, 4.2), (5.5, 4.9),
+                 (20.6, 8.6)),
+        "metamorph": ((33.4, 4.9), (81.8, 2.4), (54.1, 4.7), (73.0, 4.4), (29.7, 4.6), (-4.1, 2.6),
+                      (3.8, 3.1), (31.8, 8.6)),
+        "ours": ((49.1, 6.1), (87.2, 1.6), (82.5, 4.9), (91.7, 5.1), (67.3, 3.1), (56.1, 8.8), (50.8, 10.6),
+                 (84.3, 5.7)),
+    },  # fmt: skip
+    3: {  # paper's 3-shot table (no FS-DT row)
+        "metamorph": ((13.4, 2.8), (76.8, 2.5), (33.9, 4.3), (51.8, 8.4), (26.4, 2.5), (2.5, 3.7), (4.0, 4.2),
+                      (18.8, 8.2)),
+        "ours": ((34.8, 4.0), (75.3, 5.9), (68.3, 6.5), (78.2, 6.0), (43.6, 4.7), (51.3, 8.9), (73.2, 9.1),
+                 (53.5, 7.8)),
+    },  # fmt: skip
+}
+"""Paper numbers (normalized mean, standard error) in HELD_OUT order."""
+PAPER_AVERAGE = {5: {"fsdt": 21.8, "metamorph": 37.9, "ours": 71.1}, 3: {"metamorph": 30.1, "ours": 57.0}}
+
+
+@dataclass(frozen=True)
+class TableConfig:
+    shots: int = 5
+    """Demonstrations per task (the committed 5- and 3-shot subsets)."""
+    methods: str = "ours,fsdt,metamorph"
+    """Comma-separated methods: ours, fsdt, metamorph."""
+    tasks: tuple[str, ...] = ()
+    """Tasks (default: the 8 held-out tasks)."""
+    backbone: str = "shipped"
+    """Ours: `shipped`, `random` or a backbone directory."""
+    metamorph: Path = Path("runs/metamorph/model")
+    """The meta-trained MetaMorph model (`metacontroller metamorph` writes RUN_DIR/model)."""
+    metamorph_mode: FinetuneMode = "full"
+    """MetaMorph fine-tuning: every parameter (`full`) or only the parts outside the transformer (`head`)."""
+    steps: int = 300
+    """Optimizer steps of every method's few-shot training (ours and MetaMorph fine-tuning, FS-DT)."""
+    batch_size: int = 8
+    """Rows per step, every method (the same sampler as our fine-tuning)."""
+    learning_rate: float = 1e-3
+    """Ours (adapter) and FS-DT (from scratch)."""
+    metamorph_learning_rate: float = 3e-4
+    """MetaMorph fine-tuning (lower: every pre-trained weight moves)."""
+    select_every: int = 100
+    """Score a snapshot on the selection states every this many steps and keep the best (0: the last)."""
+    eval_episodes: int = 0
+    """Evaluate on the first this many evaluation states only (0: all 20; for smoke tests)."""
+    results: Path = Path("results")
+    """Output folder: table1-<k>shot.json / .md and the per-cell cache table1-<k>shot/."""
+    seed: int = 0
+    threads: int = 0
+    """torch threads (0: torch's default)."""
+
+    def __post_init__(self) -> None:
+        unknown = [m for m in self.method_ids if m not in METHODS]
+        if unknown or not self.method_ids:
+            raise InvalidInputError(f"methods {self.methods!r}: each must be one of {', '.join(METHODS)}")
+        bad = [t for t in self.tasks if t not in TASKS]
+        if bad:
+            raise InvalidInputError(f"unknown tasks {bad!r} (see `metacontroller suite list`)")
+        if not isinstance(self.shots, int) or self.shots < 1:
+            raise InvalidInputError(f"shots must be a positive integer, got {self.shots!r}")
+        if self.eval_episodes < 0:
+            raise InvalidInputError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
+
+    @property
+    def method_ids(self) -> tuple[str, ...]:
+        """Requested methods in the paper's row order."""
+        requested = {m.strip() for m in self.methods.split(",") if m.strip()}
+        return tuple(m for m in METHODS if m in requested) + tuple(sorted(requested - set(METHODS)))
+
+    @property
+    def task_names(self) -> tuple[str, ...]:
+        return self.tasks or HELD_OUT
+
+    @property
+    def name(self) -> str:
+        return f"table1-{self.shots}shot"
+
+
+def _fit_config(config: TableConfig, learning_rate: float) -> FitConfig:
+    return FitConfig(steps=config.steps, batch_size=config.batch_size, learning_rate=learning_rate,
+                     select_every=config.select_every, seed=config.seed)  # fmt: skip
+
+
+class _Sources:
+    """The pre-trained weights a method starts from, loaded once and only when a cell needs them."""
+
+    def __init__(self, config: TableConfig) -> None:
+        self.config = config
+        self._backbone: Backbone | None = None
+        self._metamorph: MetaMorphCheckpoint | None = None
+
+    @property
+    def backbone(self) -> Backbone:
+        if self._backbone is None:
+            self._backbone = load_backbone(self.config.backbone)
+        return self._backbone
+
+    @property
+    def metamorph(self) -> MetaMorphCheckpoint:
+        if self._metamorph is None:
+            self._metamorph = MetaMorphCheckpoint.load(self.config.metamorph)
+        return self._metamorph
+
+    def weights(self, method: str) -> str:
+        """Hash of the weights a method starts from ("" for FS-DT, trained from scratch)."""
+        if method == "ours":
+            return self.backbone.hash
+        if method == "metamorph":
+            return MetaMorphCheckpoint.hash(self.config.metamorph)
+        return ""
+
+
+def _settings(config: TableConfig, method: str, task: str, weights: str,
+              seeds: tuple[int, ...]) -> dict[str, Any]:
+    """Everything a cell's result depends on; a cached cell is reused only when this matches."""
+    ids = demo_ids(config.shots)
+    dataset = TaskDataset(task, check=False)
+    demos = hashlib.sha256(b"".join(dataset.path(i).read_bytes() for i in ids if i in dataset.indices))
+    settings = {"method": method, "shots": config.shots, "demo_ids": list(ids),
+                "demos": "sha256-" + demos.hexdigest()[:32],
+                "steps": config.steps, "batch_size": config.batch_size, "select_every": config.select_every,
+                "seed": config.seed, "eval_seeds": list(seeds), "weights": weights}  # fmt: skip
+    if method == "ours":
+        settings["learning_rate"] = config.learning_rate
+    elif method == "fsdt":
+        settings.update(learning_rate=config.learning_rate, model=asdict(FSDTConfig()))
+    else:
+        settings.update(learning_rate=config.metamorph_learning_rate, mode=config.metamorph_mode)
+    return settings
+
+
+def _train_and_evaluate(method: str, task: str, config: TableConfig, sources: _Sources,
+                        seeds: tuple[int, ...], cell_dir: Path,
+                        on_event: Callable[[dict[str, Any]], None]) -> tuple[Rollouts, dict]:
+    ids = demo_ids(config.shots)
+    demos = demonstrations(task, ids)
+    spec = embodiment_spec(TASKS[task].embodiment)
+    selection = load_splits().selection_seeds
+
+    def select(controller: Controller) -> float:
+        return rollout(task, controller, selection).mean
+
+    chosen = select if config.select_every else None
+    if method == "ours":
+        backbone = sources.backbone
+        finetune_config = FinetuneConfig(steps=config.steps, learning_rate=config.learning_rate,
+                                         batch_size=config.batch_size, seed=config.seed,
+                                         select_every=config.select_every)  # fmt: skip
+        adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
+        adapter.save(cell_dir / f"{task}.safetensors")
+        return evaluate(backbone, adapter, task, demos, seeds), dict(adapter.metadata["metrics"])
+    if method == "fsdt":
+        fsdt, metrics = train_fsdt(spec, demos, FSDTConfig(), _fit_config(config, config.learning_rate),
+                                   select=chosen, on_event=on_event)  # fmt: skip
+        return rollout(task, fsdt, seeds), metrics
+    metamorph, metrics = finetune_metamorph(sources.metamorph, spec, demos,
+                                            _fit_config(config, config.metamorph_learning_rate),
+                                            mode=config.metamorph_mode, select=chosen,
+                                            on_event=on_event)  # fmt: skip
+    return rollout(task, metamorph, seeds), metrics
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(data, indent=1) + "\n"
+    write_atomically(path, lambda tmp: Path(tmp).write_text(text))
+
+
+def run_table(config: TableConfig, command: str = "",
+              on_event: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Compute (or reuse) every (method, task) cell; write RESULTS/table1-<k>shot.json and .md."""
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    seeds = load_splits().eval_seeds[: config.eval_episodes or None]
+    sources = _Sources(config)
+    methods: dict[str, Any] = {}
+    for method in config.method_ids:
+        cells: dict[str, Any] = {}
+        cell_dir = config.results / config.name / method
+        weights = sources.weights(method)
+        for task in config.task_names:
+            path = cell_dir / f"{task}.json"
+            settings = json.loads(json.dumps(_settings(config, method, task, weights, tuple(seeds))))
+
+            def event(e: dict[str, Any], method: str = method, task: str = task) -> None:
+                if on_event is not None:
+                    on_event({"method": method, "task": task, **e})
+
+            cached = json.loads(path.read_text()) if path.exists() else {}
+            if cached.get("settings") == settings:
+                cells[task] = cached
+                event({"cached": str(path)})
+                continue
+            cell_dir.mkdir(parents=True, exist_ok=True)
+            returns, train = _train_and_evaluate(method, task, config, sources, tuple(seeds), cell_dir, event)
+            result = score(task, returns)
+            cells[task] = {"normalized_mean": result.normalized_mean,
+                           "normalized_stderr": result.normalized_stderr,
+                           "return_mean": returns.mean, "return_stderr": returns.stderr,
+                           "returns": list(returns.returns), "seeds": list(returns.seeds),
+                           "expert": result.expert, "random": result.random, "train": train,
+                           "settings": settings}  # fmt: skip
+            _write_json(path, cells[task])
+            event({"normalized_mean": result.normalized_mean, "return_mean": returns.mean})
+        means = [c["normalized_mean"] for c in cells.values()]
+        methods[method] = {"name": METHODS[method], "tasks": cells,
+                           "average": {"normalized_mean": float(np.mean(means)), "tasks": len(means)}}
+    table = {"table": config.name, "shots": config.shots, "command": command,
+             "date": datetime.now(UTC).isoformat(timespec="seconds"), "tasks": list(config.task_names),
+             "eval_seeds": list(seeds), "methods": methods, "paper": paper_rows(config.shots)}  # fmt: skip
+    _write_json(config.results / f"{config.name}.json", table)
+    (config.results / f"{config.name}.md").write_text(markdown(table))
+    return table
+
+
+def paper_rows(shots: int) -> dict[str, Any]:
+    """The paper's rows for this shot count: method -> {task: [mean, stderr]}, average."""
+    return {m: {"tasks": {t: list(v) for t, v in zip(HELD_OUT, rows, strict=True)},
+                "average": PAPER_AVERAGE[shots][m]}
+            for m, rows in PAPER.get(shots, {}).items()}  # fmt: skip
+
+
+def _cell(mean: float, stderr: float | None) -> str:
+    return f"{mean:.1f} ± {stderr:.1f}" if stderr is not None else f"{mean:.1f}"
+
+
+def markdown(table: dict[str, Any]) -> str:
+    """The paper's layout: methods as rows, the 8 held-out tasks and the average as columns."""
+    run = set(table["tasks"])
+    header = "| method | " + " | ".join(COLUMNS) + " | avg. |"
+    lines = [
+        f"# Table 1: {table['shots']}-shot behaviour cloning (normalized score, mean ± s.e.)",
+        "",
+        f"Command: `{table['command']}`  ",
+        f"Date: {table['date']}  ",
+        f"Evaluation: {len(table['eval_seeds'])} initial states per task; selection on the separate "
+        "selection states.",
+        "",
+        header,
+        "|---" * (len(COLUMNS) + 2) + "|",
+    ]
+    for method, row in table["methods"].items():
+        cells = [_cell(row["tasks"][t]["normalized_mean"], row["tasks"][t]["normalized_stderr"])
+                 if t in row["tasks"] else "–" for t in HELD_OUT]  # fmt: skip
+        average = row["average"]
+        partial = "" if average["tasks"] == len(HELD_OUT) else f" ({average['tasks']}/{len(HELD_OUT)})"
+        mean = f"{average['normalized_mean']:.1f}{partial}"
+        lines.append(f"| {METHODS[method]} | " + " | ".join(cells) + f" | {mean} |")
+    for method, row in table["paper"].items():
+        cells = [_cell(*row["tasks"][t]) for t in HELD_OUT]
+        lines.append(f"| *paper: {METHODS[method]}* | " + " | ".join(cells) + f" | {row['average']:.1f} |")
+    missing = [t for t in table["tasks"] if t not in HELD_OUT]
+    if missing:
+        lines += ["", f"Tasks outside the paper's columns: {', '.join(missing)} (in the JSON only)."]
+    elif run != set(HELD_OUT):
+        lines += ["", "–: not run; the average is over the tasks run."]
+    return "\n".join(lines) + "\n"

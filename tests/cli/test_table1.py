@@ -1,0 +1,69 @@
+"""Subprocess smoke run of `metacontroller metamorph`, then `metacontroller table1` on one task (tiny)."""
+
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from support.demos import write_dataset
+
+from metacontroller.model.data.format import load, save
+from metacontroller.model.data.splits import default_splits, write_splits
+
+
+def metacontroller(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
+    command = [str(Path(sys.executable).with_name("metacontroller")), *args]
+    return subprocess.run(command, capture_output=True, text=True, timeout=180, env=env)
+
+
+def write_scored_dataset(root: Path, task: str, count: int) -> None:
+    """Demos with an episode return, so the normalized score has an expert to divide by."""
+    write_dataset(root, task, count)
+    for path in sorted((root / task).glob("*.npz")):
+        trajectory = load(path)
+        save(dataclasses.replace(trajectory, meta=dataclasses.replace(trajectory.meta, episode_return=500.0)),
+             path)  # fmt: skip
+
+
+def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
+    root = tmp_path / "datasets"
+    write_splits(default_splits(), root)
+    write_scored_dataset(root, "reacher_four-easy", count=5)
+    write_dataset(root, "pendulum-swingup", count=3)
+    env = {**os.environ, "METACONTROLLER_DATASETS": str(root), "OMP_NUM_THREADS": "1"}
+
+    out = metacontroller("metamorph", "--run-dir", str(tmp_path / "mm"), "--steps", "2", "--batch-size", "2",
+                         "--hidden", "32", "--heads", "2", "--blocks", "1", "--warmup", "1", "--threads", "1",
+                         "--tasks", "pendulum-swingup", env=env)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+
+    results = tmp_path / "results"
+    args = ("table1", "--methods", "ours,fsdt,metamorph", "--tasks", "reacher_four-easy",
+            "--backbone", "random", "--metamorph", str(tmp_path / "mm" / "model"), "--steps", "2",
+            "--select-every", "0", "--eval-episodes", "1", "--results", str(results),
+            "--threads", "1")  # fmt: skip
+    out = metacontroller(*args, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    table = json.loads((results / "table1-5shot.json").read_text())
+    assert list(table["methods"]) == ["fsdt", "metamorph", "ours"] and table["eval_seeds"] == [100_000]
+    for row in table["methods"].values():
+        cell = row["tasks"]["reacher_four-easy"]
+        assert cell["seeds"] == [100_000] and len(cell["returns"]) == 1 and cell["train"]["steps"] == 2
+        assert math.isfinite(cell["normalized_mean"]) and cell["expert"] == 500.0
+        assert row["average"] == {"normalized_mean": cell["normalized_mean"], "tasks": 1}
+    assert table["paper"]["ours"]["average"] == 71.1
+    markdown = (results / "table1-5shot.md").read_text()
+    assert "Command: `metacontroller table1 --methods ours,fsdt,metamorph" in markdown
+    rows = [line for line in markdown.splitlines() if line.startswith("| ")]
+    assert rows[0].startswith("| method | hopper hop |") and rows[0].endswith("| avg. |")
+    assert [r.split(" | ")[0] for r in rows[1:]] == ["| FS-DT", "| MetaMorph", "| Ours", "| *paper: FS-DT*",
+                                                     "| *paper: MetaMorph*", "| *paper: Ours*"]  # fmt: skip
+    assert rows[-1].endswith("| 71.1 |") and all(len(r.split(" | ")) == 10 for r in rows)
+    assert (results / "table1-5shot" / "ours" / "reacher_four-easy.safetensors").exists()
+
+    # A second run finds every cell cached; other settings would recompute.
+    out = metacontroller(*args, env=env)
+    assert out.returncode == 0 and out.stderr.count('"cached"') == 3, out.stderr[-3000:]
