@@ -5,6 +5,7 @@ import socket
 import threading
 import time
 
+import torch
 import uvicorn
 from grpc_health.v1 import health
 
@@ -29,6 +30,8 @@ class Server:
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
         settings.data_dir.mkdir(parents=True, exist_ok=True)
+        if settings.torch_threads:
+            torch.set_num_threads(settings.torch_threads)
         self.store = SqliteStore(settings.data_dir / "registry.sqlite3")
         self.blobs = FileBlobStore(settings.data_dir / "blobs")
         self.backbone = BackboneHolder(settings.backbone)

@@ -130,12 +130,13 @@ class _RequestMetrics(grpc.ServerInterceptor):
 
 
 def create_server(
-    core: Core, address: str, health_servicer: health.HealthServicer | None = None, workers: int = 16
+    core: Core, address: str, health_servicer: health.HealthServicer | None = None
 ) -> tuple[grpc.Server, int]:
     """Build (not start) the server; returns it and the bound port (`address` may end in `:0`).
 
     Health (`grpc.health.v1`, no key needed, like /readyz) reports NOT_SERVING until `set_serving`."""
     settings = core.settings
+    workers = settings.grpc_workers or settings.max_concurrent_requests
     options = [
         ("grpc.max_receive_message_length", settings.grpc_max_message_bytes),
         ("grpc.max_send_message_length", settings.grpc_max_message_bytes),

@@ -25,10 +25,10 @@ class BackboneHolder:
         self._loaded = threading.Event()
 
     def load(self) -> None:
-        from metacontroller.model.weights import Backbone
+        from metacontroller.model.weights import load_backbone
 
         try:
-            backbone = Backbone.random() if self.source == "random" else Backbone.load(self.source)
+            backbone = load_backbone(self.source)
         except Exception as e:  # a bad backbone must surface on /readyz, not kill the server thread silently
             log.exception("loading the backbone from %s failed", self.source)
             self._error = f"loading the backbone from {self.source!r} failed: {e}"

@@ -19,6 +19,13 @@ from pydantic_settings import (
 CONFIG_FILE_ENV = "METACONTROLLER_CONFIG"
 
 
+def default_backbone() -> str:
+    """`shipped` once the project's meta-trained backbone is committed, else `random` (untrained)."""
+    from metacontroller.model.weights import SHIPPED  # lazy: torch is not needed to build settings
+
+    return "shipped" if (SHIPPED / "config.json").exists() else "random"
+
+
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="METACONTROLLER_", extra="forbid", frozen=True)
 
@@ -30,8 +37,9 @@ class Settings(BaseSettings):
     """gRPC port (0: any free port)."""
     data_dir: Path = Path("metacontroller-data")
     """SQLite database, embodiments, demonstrations and adapters live here."""
-    backbone: str = "random"
-    """Backbone directory, or `random` for a small random network (development and tests)."""
+    backbone: str = Field(default_factory=default_backbone)
+    """`shipped` (the committed meta-trained backbone; the default when it exists), `random` (an untrained
+    small network, the default otherwise) or a backbone directory."""
     api_keys: tuple[str, ...] = ()
     """Accepted API keys (`Authorization: Bearer <key>`); empty: no authentication. Each key sees only what
     it created. From the environment: a JSON list, e.g. `METACONTROLLER_API_KEYS='["k1","k2"]'`."""
@@ -64,6 +72,12 @@ class Settings(BaseSettings):
     """A job interrupted by a server stop is restarted until it has run this many times, then failed."""
     max_finetune_steps: int = Field(20000, gt=0)
     """Largest `steps` hyperparameter a job may ask for."""
+    torch_threads: int = Field(1, ge=0)
+    """torch intra-op threads (0: torch's default, one per core). One suits serving: a batch-1 step is too
+    small to split, and on a busy machine OpenMP barrier waits made a step ~10x slower with two threads."""
+    grpc_workers: int = Field(0, ge=0)
+    """gRPC handler threads (0: `max_concurrent_requests`). A stream holds its thread for its whole life, so
+    fewer threads than admitted calls would leave admitted calls waiting."""
 
     @field_validator("api_keys")
     @classmethod

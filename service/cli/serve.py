@@ -17,7 +17,7 @@ class Args:
     api_key: tuple[str, ...] = ()
     """Accepted API key (repeat for several); none: no authentication."""
     backbone: str | None = None
-    """Backbone directory, or `random` for an untrained development backbone."""
+    """`shipped` (default when committed), `random` (untrained, the fallback) or a backbone directory."""
     config: Path | None = None
     """TOML file with any Settings field (flags and environment variables override it)."""
 
