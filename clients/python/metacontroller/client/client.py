@@ -17,6 +17,7 @@ from metacontroller.v1 import controller_pb2, controller_pb2_grpc
 
 TERMINAL = ("succeeded", "failed", "cancelled")
 MAX_MESSAGE_BYTES = 4 << 20
+BAR_WIDTH = 30
 
 
 class Job:
@@ -50,25 +51,34 @@ class Job:
         return self
 
     def wait(self, timeout: float | None = None, poll: float = 0.5, progress: bool = True) -> "Job":
-        """Block until the job ends; raises ApiError('failed', ...) if it failed."""
+        """Block until the job ends, drawing a progress bar on stderr; raises ApiError if it failed."""
         deadline = None if timeout is None else time.monotonic() + timeout
-        seen = 0
-        while self.refresh().status not in TERMINAL:
-            for event in self.events(after=seen):
+        seen, bar = 0, ""
+        while True:
+            done = self.refresh().status in TERMINAL
+            for event in self.events(after=seen):  # after the end too: the last progress event counts
                 seen = event["seq"]
-                if progress and event["kind"] == "progress":
-                    d = event["data"]
-                    line = f"{self.id}: step {d.get('step')}/{d.get('total')} loss {d.get('loss', 0):.4f}"
-                    sys.stderr.write(f"\r{line}")
+                if progress and event["kind"] == "progress" and "loss" in event["data"]:
+                    bar = _bar(event["data"])
+                    sys.stderr.write(f"\r{self.id} {bar}")
                     sys.stderr.flush()
+            if done:
+                break
             if deadline is not None and time.monotonic() > deadline:
                 raise TimeoutError(f"job {self.id} still {self.status} after {timeout} s")
             time.sleep(poll)
         if progress:
-            sys.stderr.write(f"\r{self.id}: {self.status}{' ' * 30}\n")
+            sys.stderr.write(f"\r{self.id} {bar} {self.status}\n")
         if self.status == "failed":
             raise ApiError("failed", "JobFailed", self.data.get("error") or "")
         return self
+
+
+def _bar(data: Mapping[str, Any]) -> str:
+    """`[#######.......] 120/300 loss 0.1234` from a progress event."""
+    step, total = int(data.get("step", 0)), max(int(data.get("total", 1)), 1)
+    filled = BAR_WIDTH * min(step, total) // total
+    return f"[{'#' * filled}{'.' * (BAR_WIDTH - filled)}] {step}/{total} loss {float(data['loss']):.4f}"
 
 
 def _npz(arrays: Mapping[str, np.ndarray]) -> bytes:
@@ -147,6 +157,10 @@ class Client:
 
     def adapters(self) -> list[dict[str, Any]]:
         return self._get("/v1/adapters")
+
+    def adapter(self, id: str) -> dict[str, Any]:
+        """Metadata of one adapter (task, backbone hash, training metrics)."""
+        return self._get(f"/v1/adapters/{id}")
 
     def delete_adapter(self, id: str) -> None:
         _json(self._http.delete(f"/v1/adapters/{id}"))
