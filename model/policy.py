@@ -1,10 +1,23 @@
 """Serving runtime: backbone + adapter + demonstrations -> a closed-loop controller in actuator space.
 
-`AdapterRuntime` is built once per adapter: it assembles the one-slot model and encodes all
-demonstrations into sigma's keys and values (the demo features never change). Each control session then
-gets a cheap `Policy` with its own state history and its own MjData for forward kinematics.
+`AdapterRuntime` is built once per adapter: it assembles the one-slot model, encodes all demonstrations
+into sigma's keys and values (the demo features never change) and folds both into the dense serving fast
+path (`ServingModel`). Each control session then gets a cheap `Policy` with its own state history.
+
+Threads: every thread that calls `Policy.act` runs torch with one intra-op thread (`SERVING_THREADS`). One
+step is a B=1 latency problem; a second OpenMP thread buys nothing there and, on a loaded 2-core host,
+its barrier spin-waits made a step take ~1 s. torch has no per-thread setting, so this also lowers the
+process default for threads started later (e.g. fine-tuning jobs in the server process); on a 2-core
+serving host that is wanted too, since a multi-threaded job would fight the sessions for the cores.
+
+sigma precision: fp32 by default (equals the reference path to ~1e-7). `METACONTROLLER_SIGMA_BF16=1` (or
+`AdapterRuntime(sigma_dtype=torch.bfloat16)`) runs sigma in bf16: ~1.3x faster at J=16 on this CPU, but
+its action error grows with the head's gain and the sharpness of sigma's attention (2e-3 on a random
+model, 4e-2 with a 20x larger head), so it is opt-in. Numbers: `python -m metacontroller.model.nn.bench
+--serving`.
 """
 
+import os
 from collections.abc import Sequence
 
 import numpy as np
@@ -15,13 +28,24 @@ from metacontroller.model.embodiment import ActionCodec, EmbodimentSpec, Normali
 from metacontroller.model.errors import AdapterMismatchError
 from metacontroller.model.nn.adapters import model_from_adapter
 from metacontroller.model.nn.batch import TokenLayout
-from metacontroller.model.nn.inference import StepPolicy, prepare
+from metacontroller.model.nn.inference import prepare
+from metacontroller.model.nn.serving import FastStepPolicy, ServingModel
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.weights import Backbone
 
+SERVING_THREADS = 1
+"""torch intra-op threads of a thread serving control steps (see the module docstring)."""
+SIGMA_BF16_ENV = "METACONTROLLER_SIGMA_BF16"
+"""Set to 1 to run sigma in bf16 when `AdapterRuntime` is not given a `sigma_dtype`."""
+
+
+def default_sigma_dtype() -> torch.dtype:
+    return torch.bfloat16 if os.environ.get(SIGMA_BF16_ENV, "") == "1" else torch.float32
+
 
 class AdapterRuntime:
-    def __init__(self, backbone: Backbone, adapter: Adapter, spec: EmbodimentSpec, demos: Sequence[Demo]):
+    def __init__(self, backbone: Backbone, adapter: Adapter, spec: EmbodimentSpec, demos: Sequence[Demo],
+                 sigma_dtype: torch.dtype | None = None):
         if adapter.backbone_hash != backbone.hash:
             raise AdapterMismatchError(
                 f"adapter was trained on backbone {adapter.backbone_hash!r}, not {backbone.hash!r}"
@@ -47,6 +71,7 @@ class AdapterRuntime:
             position=torch.arange(spec.num_tokens),
         )
         self.cache = prepare(self.model, support_states, support_actions, self.layout)
+        self.serving = ServingModel.build(self.model, self.cache, sigma_dtype or default_sigma_dtype())
 
     def new_policy(self) -> "Policy":
         return Policy(self)
@@ -59,13 +84,15 @@ class Policy:
         self.runtime = runtime
         self.tokenizer = StateTokenizer(runtime.spec)
         self.codec = ActionCodec(runtime.spec)
-        self.steps = StepPolicy(runtime.model, runtime.cache)
+        self.steps = FastStepPolicy(runtime.serving)
 
     def reset(self) -> None:
         self.steps.reset()
 
     def act(self, qpos: np.ndarray, qvel: np.ndarray, extras: np.ndarray | None = None) -> np.ndarray:
         """One control step: state -> actuator controls (nu,), clipped to ctrlrange."""
+        if torch.get_num_threads() != SERVING_THREADS:  # per thread: a pool thread keeps its old count
+            torch.set_num_threads(SERVING_THREADS)
         spec = self.runtime.spec
         features = self.tokenizer(qpos, qvel, extras)[0]
         state = torch.from_numpy(self.runtime.normalizer(features).astype(np.float32))

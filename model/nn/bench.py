@@ -2,6 +2,17 @@
 
 ``python -m metacontroller.model.nn.bench`` prints episodes/s (forward + backward + AdamW step) for a few
 sizes, in fp32 and under bf16 autocast, and the per-step latency of ``StepPolicy``.
+
+``python -m metacontroller.model.nn.bench --serving`` prints, for the CPU-sized model at J=5 (reacher_four's
+layout) and J=16 with 2,500 demo keys per joint, single-threaded, the wall-clock p50/p99 and the CPU time
+(``time.thread_time``) p50/p99 of one control step for ``StepPolicy`` (the exact reference path) and for
+``FastStepPolicy`` with fp32 and bf16 sigma. The variants run interleaved step by step, so background load
+on the machine hits all of them alike; wall time includes waiting for a core, CPU time does not.
+
+``python -m metacontroller.model.nn.bench --train-precision`` trains the CPU-sized model for 50 steps on
+synthetic batches in fp32 and under bf16 autocast from the same seed and batches, both for meta-training
+(every parameter) and for fine-tuning (adapter slots only, the rest frozen), and prints both loss
+trajectories and the seconds per step.
 """
 
 from __future__ import annotations
@@ -13,10 +24,12 @@ from dataclasses import replace
 
 import torch
 
-from .batch import TokenLayout
+from .adapters import freeze_shared, model_for_new_slot
+from .batch import GLOBAL, HINGE, TokenLayout
 from .config import ModelConfig
 from .inference import StepPolicy, prepare
 from .model import MetaController
+from .serving import FastStepPolicy, ServingModel
 from .synthetic import random_batch
 
 log = logging.getLogger(__name__)
@@ -66,13 +79,118 @@ def step_latency(config: ModelConfig, J: int = 16, support_keys: int = 2500, ste
     return sorted(times)[len(times) // 2]
 
 
+def loss_trajectory(config: ModelConfig, bf16: bool, finetune: bool, steps: int = 50,
+                    batch_size: int = 8) -> tuple[list[float], float]:
+    """Losses of ``steps`` fused-AdamW steps on fixed synthetic batches, and the median seconds per step.
+
+    ``finetune``: a one-slot model with only the adapter tensors trainable, as ``train.finetune`` does.
+    """
+    torch.manual_seed(0)
+    model = MetaController(replace(config, n_embodiment_slots=2, n_task_slots=2))
+    lr = 2e-4
+    if finetune:
+        model, lr = model_for_new_slot(model, embodiment=0, task=0), 1e-3
+    params = freeze_shared(model) if finetune else list(model.parameters())
+    optimizer = torch.optim.AdamW(params, lr=lr, weight_decay=0.0, fused=True)
+    model.train()
+    batches = [random_batch(model.config, batch_size, S=4, Q=4, J=10, seed=i) for i in range(4)]
+    losses, seconds = [], []
+    for step in range(steps):
+        torch.manual_seed(step)  # the same dropout draws in both precisions
+        start = time.perf_counter()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            loss, _ = model(batches[step % len(batches)])
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, 5.0)
+        optimizer.step()
+        seconds.append(time.perf_counter() - start)
+        losses.append(loss.item())
+    return losses, sorted(seconds)[len(seconds) // 2]
+
+
+def precision_report(steps: int = 50) -> None:
+    """Log fp32 vs bf16-autocast loss trajectories for meta-training and fine-tuning."""
+    config = ModelConfig.small()
+    for finetune in (False, True):
+        fp32, fp32_s = loss_trajectory(config, bf16=False, finetune=finetune, steps=steps)
+        bf16, bf16_s = loss_trajectory(config, bf16=True, finetune=finetune, steps=steps)
+        name = "fine-tuning" if finetune else "meta-training"
+        gap = max(abs(a - b) / a for a, b in zip(fp32, bf16, strict=True))
+        log.info("%s: %.1f ms/step fp32, %.1f ms/step bf16; largest relative loss gap %.3f", name,
+                 fp32_s * 1e3, bf16_s * 1e3, gap)
+        for step in range(0, steps, 10):
+            window = slice(step, step + 10)
+            log.info("  steps %2d-%2d mean loss fp32 %.4f bf16 %.4f", step + 1, step + 10,
+                     sum(fp32[window]) / 10, sum(bf16[window]) / 10)
+
+
+def _percentiles(samples: list[float]) -> tuple[float, float]:
+    """(p50, p99) in milliseconds."""
+    ordered = sorted(samples)
+    return ordered[len(ordered) // 2] * 1e3, ordered[min(len(ordered) - 1, int(len(ordered) * 0.99))] * 1e3
+
+
+def serving_latency(config: ModelConfig, J: int, support_keys: int = 2500,
+                    steps: int = 200) -> dict[str, dict[str, tuple[float, float]]]:
+    """Per-step latency of the serving paths, interleaved: name -> {"wall": (p50, p99), "cpu": (p50, p99)}.
+
+    J=5 is reacher_four's layout (4 hinges and an extras token); other J alternate hinge and slide. Each
+    path runs ``steps`` timed steps after a full window of untimed ones (the steady, sliding state).
+    """
+    torch.manual_seed(0)
+    model = MetaController(config).eval()
+    T = config.history
+    kind = torch.tensor([HINGE] * 4 + [GLOBAL]) if J == 5 else torch.arange(J) % 2
+    layout = TokenLayout(kind=kind, actuated=kind != GLOBAL, position=torch.arange(J))
+    S = support_keys // T
+    cache = prepare(model, torch.randn(1, S, T, J, 3), torch.rand(1, S, T, J) * 2 - 1, layout)
+    policies = {
+        "StepPolicy (reference)": StepPolicy(model, cache),
+        "FastStepPolicy fp32": FastStepPolicy(ServingModel.build(model, cache)),
+        "FastStepPolicy bf16 sigma": FastStepPolicy(ServingModel.build(model, cache, torch.bfloat16)),
+    }
+    wall: dict[str, list[float]] = {name: [] for name in policies}
+    cpu: dict[str, list[float]] = {name: [] for name in policies}
+    with torch.inference_mode():
+        for i in range(T + steps):
+            state = torch.randn(J, 3)
+            for name, policy in policies.items():
+                start, start_cpu = time.perf_counter(), time.thread_time()
+                policy.step(state)
+                if i >= T:
+                    cpu[name].append(time.thread_time() - start_cpu)
+                    wall[name].append(time.perf_counter() - start)
+    return {name: {"wall": _percentiles(wall[name]), "cpu": _percentiles(cpu[name])} for name in policies}
+
+
+def serving_report(steps: int) -> None:
+    """Log ``serving_latency`` for the CPU-sized model at J=5 and J=16, 2,500 demo keys, one thread."""
+    torch.set_num_threads(1)
+    config = ModelConfig.small()
+    for J in (5, 16):
+        for name, times in serving_latency(config, J, steps=steps).items():
+            log.info("J=%2d %-26s wall p50 %6.2f p99 %6.2f ms | cpu p50 %6.2f p99 %6.2f ms", J, name,
+                     *times["wall"], *times["cpu"])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=2, help="timed training steps per measurement")
     parser.add_argument("--threads", type=int, default=torch.get_num_threads(), help="torch CPU threads")
+    parser.add_argument("--serving", action="store_true", help="only the serving step latencies")
+    parser.add_argument("--serving-steps", type=int, default=200, help="timed control steps per path")
+    parser.add_argument("--train-precision", action="store_true", help="only fp32 vs bf16 loss trajectories")
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
+    if args.serving:
+        serving_report(args.serving_steps)
+        return
+    if args.train_precision:
+        torch.set_num_threads(args.threads)
+        precision_report()
+        return
+    torch.set_num_threads(args.threads)
     log.info("threads=%d, batch 16 x (4 support + 4 query) x 10 steps x 10 joints", torch.get_num_threads())
     for hidden, blocks in [(128, 2), (128, 3), (256, 3)]:
         config = ModelConfig(hidden=hidden, blocks=blocks)

@@ -1,0 +1,229 @@
+"""Serving fast path: one adapter's model and demos compiled into plain dense tensors, then one step per call.
+
+``ServingModel.build`` runs once per adapter. It folds the one-slot model's adapters into ordinary weights
+(LoRA ``W + (A B)^T``, slot biases into the linear and LayerNorm biases, LayerScale gamma into the branch's
+output projection, the attention scale 1/sqrt(hs) into the query rows), turns the token layout into one
+embedding weight and bias per token, and lays sigma's demo keys and values out for two batched matmuls.
+``FastStepPolicy`` then does per control step what ``StepPolicy`` does, with the same numbers in fp32:
+embed and f_s for the new step only, f_m over the window, sigma, and h (whose last block runs on the last
+position only: the step returns that position's action).
+
+``sigma_dtype=torch.bfloat16`` stores sigma's keys and values in bf16 and runs its matmuls in bf16 (AMX on
+this project's CPUs): sigma over all demo keys is most of a step, and bf16 halves the bytes it streams.
+Run single-threaded (see ``metacontroller.model.policy``): at B=1 a second OpenMP thread only adds
+barrier waits, and under CPU contention those waits dominate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from .batch import GLOBAL, HINGE, PAD, SLIDE
+from .blocks import AdaptiveLayerNorm, AdaptiveLinear, Block, Stack
+from .inference import DemoCache
+from .model import MetaController
+
+Pair = tuple[torch.Tensor, torch.Tensor]
+"""A (weight, bias) of a linear or LayerNorm."""
+
+
+def _linear(layer: AdaptiveLinear | torch.nn.Linear, slot: int | None,
+            scale: torch.Tensor | None = None) -> Pair:
+    """Dense (weight (out, in), bias (out,)) of one slot; output rows times ``scale`` (out,) if given."""
+    weight, bias = layer.weight.detach(), layer.bias.detach()
+    if isinstance(layer, AdaptiveLinear) and layer.n_slots and slot is not None:
+        d_in = weight.shape[1]
+        a = layer.lora_a[slot].view(d_in, layer.parts, -1)  # (d_in, parts, rank)
+        delta = torch.einsum("ipr,pro->ipo", a, layer.lora_b[slot]).reshape(d_in, -1)  # (d_in, parts*d_out)
+        weight = weight + delta.t()
+        bias = bias + layer.slot_bias[slot]
+    if scale is not None:
+        weight, bias = weight * scale.unsqueeze(1), bias * scale
+    return weight.contiguous(), bias.contiguous()
+
+
+def _norm(norm: AdaptiveLayerNorm, slot: int | None) -> Pair:
+    """LayerNorm (weight, bias) of one slot: the slot's bias offset is just more bias."""
+    bias = norm.bias.detach()
+    if norm.n_slots and slot is not None:
+        bias = bias + norm.slot_bias[slot]
+    return norm.weight.detach().contiguous(), bias.contiguous()
+
+
+@dataclass(frozen=True)
+class DenseBlock:
+    """One pre-LN block with its slot folded in: plain LayerNorms and linears, nothing per call."""
+
+    ln_1: Pair
+    qkv: Pair
+    """(3D, D), (3D,): q rows already scaled by 1/sqrt(hs)."""
+    out: Pair
+    """gamma[0] folded in."""
+    ln_2: Pair
+    fc1: Pair
+    fc2: Pair
+    """gamma[1] folded in."""
+
+    @classmethod
+    def fold(cls, block: Block, slot: int | None) -> DenseBlock:
+        D = block.out.d_out
+        scale = torch.ones(3 * D)
+        scale[:D] = 1.0 / math.sqrt(D // block.heads)
+        adapted = block.n_slots and slot is not None
+        gammas = (block.gamma[slot, 0], block.gamma[slot, 1]) if adapted else (None, None)
+        return cls(ln_1=_norm(block.ln_1, slot), qkv=_linear(block.qkv, slot, scale),
+                   out=_linear(block.out, slot, gammas[0]), ln_2=_norm(block.ln_2, slot),
+                   fc1=_linear(block.fc1, slot), fc2=_linear(block.fc2, slot, gammas[1]))
+
+    def __call__(self, x: torch.Tensor, heads: int, mask: torch.Tensor | None = None, causal: bool = False,
+                 last_only: bool = False) -> torch.Tensor:
+        """x (B, L, D), mask (L, L) True = may attend -> (B, L, D), or (B, 1, D) if ``last_only``."""
+        B, L, D = x.shape
+        h = F.layer_norm(x, (D,), *self.ln_1)
+        qkv = F.linear(h, *self.qkv).view(B, L, 3, heads, D // heads)
+        q, k, v = qkv.permute(2, 0, 3, 1, 4)  # (B, H, L, hs) each, strided views
+        if last_only:  # the last position attends to every position: no mask needed
+            q, x, causal = q[:, :, -1:], x[:, -1:], False
+        # SDPA's fused CPU kernel beats matmul-softmax-matmul even at L=10 (107 vs 167 us per f_m block);
+        # the scale is already in q.
+        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal, scale=1.0)
+        x = x + F.linear(y.transpose(1, 2).reshape(B, -1, D), *self.out)  # (B, Lq, D)
+        h = F.gelu(F.linear(F.layer_norm(x, (D,), *self.ln_2), *self.fc1))
+        return x + F.linear(h, *self.fc2)
+
+
+def _stack(stack: Stack, slot: int | None) -> tuple[tuple[DenseBlock, ...], Pair]:
+    return tuple(DenseBlock.fold(b, slot) for b in stack.blocks), _norm(stack.ln_f, slot)
+
+
+@dataclass(frozen=True)
+class ServingModel:
+    """Everything one step needs, for one adapter and one demo set; shared by all sessions of the adapter."""
+
+    heads: int
+    history: int
+    embed_weight: torch.Tensor
+    """(J, 3, D): each token's input projection (slide, hinge, extras or zero for padding)."""
+    embed_bias: torch.Tensor
+    """(J, 1, D): projection bias + p_s^E + actuated embedding."""
+    structure_mask: torch.Tensor | None
+    """(J, J) f_s mask, True = may attend; None when every token sees every token."""
+    f_s: tuple[DenseBlock, ...]
+    f_s_norm: Pair
+    time_embedding: torch.Tensor
+    """p_m (T, D)."""
+    f_m: tuple[DenseBlock, ...]
+    f_m_norm: Pair
+    sigma_q: Pair
+    """(D, D), (D,): 1/sqrt(hs) folded in."""
+    keys_t: torch.Tensor
+    """(J*H, hs, N): valid demo keys, transposed for ``q @ k^T``; in ``sigma_dtype``."""
+    values: torch.Tensor
+    """(J*H, N, hs); in ``sigma_dtype``."""
+    sigma_out: Pair
+    h: tuple[DenseBlock, ...]
+    h_norm: Pair
+    head: Pair
+    """(1, D), (1,)."""
+
+    @classmethod
+    @torch.no_grad()
+    def build(cls, model: MetaController, cache: DemoCache,
+              sigma_dtype: torch.dtype = torch.float32) -> ServingModel:
+        """Fold a CPU ``model`` and its demo ``cache`` (from ``prepare``) into dense tensors."""
+        if next(model.parameters()).device.type != "cpu":
+            raise ValueError("ServingModel is the CPU serving path; build it from a CPU model")
+        config = model.config
+        D, H, T = config.hidden, config.heads, config.history
+        e, t = int(cache.embodiment[0]), int(cache.task[0])
+        kind, actuated, position, group = cache.kind[0], cache.actuated[0], cache.position[0], cache.group[0]
+        J = kind.shape[0]
+        per_kind = {SLIDE: (model.proj_slide.weight.t(), model.proj_slide.bias),
+                    HINGE: (model.proj_hinge.weight.t(), model.proj_hinge.bias),
+                    GLOBAL: (model.extras_weight[e], model.extras_bias[e]),
+                    PAD: (torch.zeros(3, D), torch.zeros(D))}
+        weight = torch.stack([per_kind[int(k)][0] for k in kind])  # (J, 3, D)
+        bias = torch.stack([per_kind[int(k)][1] for k in kind])  # (J, D)
+        token = model.position_embedding[e, position] + actuated.unsqueeze(-1) * model.actuated_embedding
+        bias = bias + token  # (J, D)
+        same = (group.unsqueeze(1) == group.unsqueeze(0)) & (group != -1).unsqueeze(0)  # as in structure()
+        mask = same | torch.eye(J, dtype=torch.bool)
+        f_s, f_s_norm = _stack(model.f_s, e)
+        f_m, f_m_norm = _stack(model.f_m, t)
+        h, h_norm = _stack(model.h, None)
+        # Invalid demo steps are masked keys in the reference; dropping them is the same softmax.
+        valid = cache.key_mask.reshape(-1)
+        keys = cache.keys[0][:, valid]  # (J*H, N, hs)
+        values = cache.values[0][:, valid]  # (J*H, N, hs)
+        return cls(
+            heads=H, history=T, embed_weight=weight.contiguous(), embed_bias=bias.unsqueeze(1).contiguous(),
+            structure_mask=None if bool(mask.all()) else mask,
+            f_s=f_s, f_s_norm=f_s_norm, time_embedding=model.time_embedding_m.detach().contiguous(),
+            f_m=f_m, f_m_norm=f_m_norm,
+            sigma_q=_linear(model.sigma.q, None, torch.full((D,), 1.0 / math.sqrt(D // H))),
+            keys_t=keys.transpose(1, 2).contiguous().to(sigma_dtype),
+            values=values.contiguous().to(sigma_dtype),
+            sigma_out=_linear(model.sigma.out, None), h=h, h_norm=h_norm, head=_linear(model.head, None),
+        )
+
+    @property
+    def sigma_dtype(self) -> torch.dtype:
+        return self.values.dtype
+
+
+class FastStepPolicy:
+    """``StepPolicy`` on a ``ServingModel``: ``reset()`` at episode start, ``step(state)`` per control step.
+
+    The f_s outputs of the last T steps live in a (J, 2T, D) buffer written twice (at i and i+T), so the
+    window in time order is always the contiguous slice [i+1-L, i+1) of dim 1 without any copy or shift.
+    """
+
+    def __init__(self, serving: ServingModel) -> None:
+        self.serving = serving
+        J, _, D = serving.embed_weight.shape
+        self.buffer = torch.zeros(J, 2 * serving.history, D)
+        self.length = 0
+        self.next = 0
+
+    def reset(self) -> None:
+        """Forget the state history (new episode)."""
+        self.length = 0
+        self.next = 0
+
+    @torch.inference_mode()
+    def step(self, state: torch.Tensor) -> torch.Tensor:
+        """state (J, 3) -> per-token action (J,) for this step; PAD/unactuated entries are junk."""
+        s = self.serving
+        H, T = s.heads, s.history
+        J, _, D = s.embed_weight.shape
+        x = torch.baddbmm(s.embed_bias, state.view(J, 1, 3), s.embed_weight)  # (J, 1, D)
+        x = x.view(1, J, D)
+        for block in s.f_s:
+            x = block(x, H, s.structure_mask)
+        z = F.layer_norm(x, (D,), *s.f_s_norm)  # (1, J, D)
+        i = self.next
+        self.buffer[:, i] = z[0]
+        self.buffer[:, i + T] = z[0]
+        self.next = (i + 1) % T
+        self.length = L = min(self.length + 1, T)
+        start = i + T + 1 - L
+        x = self.buffer[:, start:start + L] + s.time_embedding[:L]  # (J, L, D)
+        for block in s.f_m:
+            x = block(x, H, causal=True)
+        m = F.layer_norm(x, (D,), *s.f_m_norm)  # (J, L, D)
+        hs = D // H
+        q = F.linear(m, *s.sigma_q).view(J, L, H, hs).transpose(1, 2).reshape(J * H, L, hs)
+        scores = torch.bmm(q.to(s.sigma_dtype), s.keys_t)  # (J*H, L, N)
+        torch.softmax(scores, -1, out=scores)  # in place: one (J*H, L, N) write fewer, ~8% of sigma
+        y = torch.bmm(scores, s.values).float()  # (J*H, L, hs)
+        x = F.linear(y.view(J, H, L, hs).transpose(1, 2).reshape(J, L, D), *s.sigma_out)  # v_hat (J, L, D)
+        *first, last = s.h
+        for block in first:
+            x = block(x, H, causal=True)
+        x = last(x, H, causal=True, last_only=True)  # (J, 1, D)
+        y = F.layer_norm(x.view(J, D), (D,), *s.h_norm)
+        return torch.tanh(F.linear(y, *s.head)).view(J)
