@@ -40,6 +40,10 @@ class FinetuneConfig:
     """Report progress every this many steps."""
     select_every: int = 0
     """With a selector, score a snapshot every this many steps (and at the end); keep the best."""
+    bf16: bool = True
+    """bf16 autocast of forward and backward. On this project's CPUs (AMX) a step took 1.2 s instead of
+    3.0 s, and over 50 synthetic steps the loss stayed within 0.7% of fp32's
+    (``python -m metacontroller.model.nn.bench --train-precision``)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.steps, int) or self.steps < 1:
@@ -95,7 +99,9 @@ def finetune(
     )
     model.train()
     trainable = freeze_shared(model)
-    optimizer = torch.optim.AdamW(trainable, lr=config.learning_rate, weight_decay=0.0)
+    # fused: one kernel for all adapter tensors instead of a loop of small per-tensor updates.
+    optimizer = torch.optim.AdamW(trainable, lr=config.learning_rate, weight_decay=0.0, fused=True)
+    device_type = next(model.parameters()).device.type
     rng = np.random.default_rng(config.seed)
     shape = EpisodeShape(history=backbone.config.history)
     losses: list[float] = []
@@ -120,7 +126,8 @@ def finetune(
             raise FinetuneCancelled(f"cancelled at step {step - 1} of {config.steps}")
         batch = sample_episodes([data] * config.batch_size, [0] * config.batch_size, [0] * config.batch_size,
                                 shape, rng)  # fmt: skip
-        loss, _ = model(batch)
+        with torch.autocast(device_type, dtype=torch.bfloat16, enabled=config.bf16):
+            loss, _ = model(batch)  # the loss itself is computed in fp32
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(trainable, 5.0)

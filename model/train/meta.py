@@ -48,7 +48,9 @@ class TrainConfig:
     """Polynomial decay of the learning rate to 0 at `steps`."""
     grad_clip: float = 5.0
     bf16: bool = False
-    """bf16 autocast (helps on GPUs; slower on this project's CPUs)."""
+    """bf16 autocast. On this project's CPUs (AMX) a step of the CPU-sized model ran ~4x faster and the
+    loss over 50 synthetic steps matched fp32 within 1.6% (``python -m metacontroller.model.nn.bench
+    --train-precision``); off by default until a full run confirms it."""
     hidden: int = 128
     blocks: int = 2
     heads: int = 4
@@ -177,7 +179,8 @@ def train(config: TrainConfig) -> Backbone:
     model_config = config.model_config(len(data.embodiment_names), len(data.task_names))
     torch.manual_seed(config.seed)
     model = MetaController(model_config).to(device)
-    optimizer = torch.optim.AdamW(model.parameters(), lr=config.learning_rate, weight_decay=0.0)
+    # fused: one kernel over all parameters; per-tensor CPU AdamW cost about as much as a backward pass.
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.learning_rate, weight_decay=0.0, fused=True)
     run_dir = Path(config.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     checkpoint = run_dir / "checkpoint.pt"
