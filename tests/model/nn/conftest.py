@@ -11,6 +11,16 @@ from metacontroller.model.nn.model import MetaController
 from metacontroller.model.nn.synthetic import random_batch
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """Tiny models gain nothing from a second intra-op thread; on a loaded host its spin-waits made single
+    tests 60x slower (0.2 s -> 12 s). Restored afterwards for the rest of the session."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture
 def config() -> ModelConfig:
     return ModelConfig(hidden=32, heads=2, blocks=1, lora_rank=4, history=5, max_tokens=8,
