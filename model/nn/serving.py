@@ -3,12 +3,13 @@
 ``ServingModel.build`` runs once per adapter. It folds the one-slot model's adapters into ordinary weights
 (LoRA ``W + (A B)^T``, slot biases into the linear and LayerNorm biases, LayerScale gamma into the branch's
 output projection, the attention scale 1/sqrt(hs) into the query rows), turns the token layout into one
-embedding weight and bias per token, and lays sigma's demo keys and values out for two batched matmuls.
+embedding weight and bias per token, and lays sigma's demo keys and values out for SDPA's fused kernel.
 ``FastStepPolicy`` then does per control step what ``StepPolicy`` does, with the same numbers in fp32:
 embed and f_s for the new step only, f_m over the window, sigma, and h (whose last block runs on the last
-position only: the step returns that position's action).
+position only: the step returns that position's action). ``step_many`` steps K sessions of one adapter in
+one pass, so sigma streams the demo keys and values once for all of them.
 
-``sigma_dtype=torch.bfloat16`` stores sigma's keys and values in bf16 and runs its matmuls in bf16 (AMX on
+``sigma_dtype=torch.bfloat16`` stores sigma's keys and values in bf16 and runs its attention in bf16 (AMX on
 this project's CPUs): sigma over all demo keys is most of a step, and bf16 halves the bytes it streams.
 Run single-threaded (see ``metacontroller.model.policy``): at B=1 a second OpenMP thread only adds
 barrier waits, and under CPU contention those waits dominate.
@@ -17,6 +18,7 @@ barrier waits, and under CPU contention those waits dominate.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -80,14 +82,21 @@ class DenseBlock:
                    fc1=_linear(block.fc1, slot), fc2=_linear(block.fc2, slot, gammas[1]))
 
     def __call__(self, x: torch.Tensor, heads: int, mask: torch.Tensor | None = None, causal: bool = False,
-                 last_only: bool = False) -> torch.Tensor:
-        """x (B, L, D), mask (L, L) True = may attend -> (B, L, D), or (B, 1, D) if ``last_only``."""
+                 last_only: bool = False, last: torch.Tensor | None = None) -> torch.Tensor:
+        """x (B, L, D), mask (L, L) True = may attend -> (B, L, D), or (B, 1, D) if ``last_only``.
+
+        ``last_only`` returns position L-1, or with ``last`` (B,) position ``last[b]`` of row b, whose query
+        then attends to positions <= it (right-padded rows of different lengths)."""
         B, L, D = x.shape
         h = F.layer_norm(x, (D,), *self.ln_1)
         qkv = F.linear(h, *self.qkv).view(B, L, 3, heads, D // heads)
         q, k, v = qkv.permute(2, 0, 3, 1, 4)  # (B, H, L, hs) each, strided views
-        if last_only:  # the last position attends to every position: no mask needed
+        if last_only and last is None:  # the last position attends to every position: no mask needed
             q, x, causal = q[:, :, -1:], x[:, -1:], False
+        elif last_only:
+            rows = torch.arange(B)
+            q, x, causal = q[rows, :, last].unsqueeze(2), x[rows, last].unsqueeze(1), False
+            mask = (torch.arange(L) <= last.unsqueeze(1)).view(B, 1, 1, L)
         # SDPA's fused CPU kernel beats matmul-softmax-matmul even at L=10 (107 vs 167 us per f_m block);
         # the scale is already in q.
         y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal, scale=1.0)
@@ -120,8 +129,8 @@ class ServingModel:
     f_m_norm: Pair
     sigma_q: Pair
     """(D, D), (D,): 1/sqrt(hs) folded in."""
-    keys_t: torch.Tensor
-    """(J*H, hs, N): valid demo keys, transposed for ``q @ k^T``; in ``sigma_dtype``."""
+    keys: torch.Tensor
+    """(J*H, N, hs): valid demo keys, contiguous as SDPA's fused kernel wants them; in ``sigma_dtype``."""
     values: torch.Tensor
     """(J*H, N, hs); in ``sigma_dtype``."""
     sigma_out: Pair
@@ -165,7 +174,7 @@ class ServingModel:
             f_s=f_s, f_s_norm=f_s_norm, time_embedding=model.time_embedding_m.detach().contiguous(),
             f_m=f_m, f_m_norm=f_m_norm,
             sigma_q=_linear(model.sigma.q, None, torch.full((D,), 1.0 / math.sqrt(D // H))),
-            keys_t=keys.transpose(1, 2).contiguous().to(sigma_dtype),
+            keys=keys.contiguous().to(sigma_dtype),
             values=values.contiguous().to(sigma_dtype),
             sigma_out=_linear(model.sigma.out, None), h=h, h_norm=h_norm, head=_linear(model.head, None),
         )
@@ -194,36 +203,69 @@ class FastStepPolicy:
         self.length = 0
         self.next = 0
 
-    @torch.inference_mode()
     def step(self, state: torch.Tensor) -> torch.Tensor:
         """state (J, 3) -> per-token action (J,) for this step; PAD/unactuated entries are junk."""
-        s = self.serving
-        H, T = s.heads, s.history
-        J, _, D = s.embed_weight.shape
-        x = torch.baddbmm(s.embed_bias, state.view(J, 1, 3), s.embed_weight)  # (J, 1, D)
-        x = x.view(1, J, D)
-        for block in s.f_s:
-            x = block(x, H, s.structure_mask)
-        z = F.layer_norm(x, (D,), *s.f_s_norm)  # (1, J, D)
+        return step_many([self], state.unsqueeze(0))[0]
+
+    def push(self, z: torch.Tensor) -> torch.Tensor:
+        """Append this step's f_s output z (J, D) -> the window (J, L, D) in time order, a view."""
+        T = self.serving.history
         i = self.next
-        self.buffer[:, i] = z[0]
-        self.buffer[:, i + T] = z[0]
+        self.buffer[:, i] = z
+        self.buffer[:, i + T] = z
         self.next = (i + 1) % T
         self.length = L = min(self.length + 1, T)
-        start = i + T + 1 - L
-        x = self.buffer[:, start:start + L] + s.time_embedding[:L]  # (J, L, D)
-        for block in s.f_m:
-            x = block(x, H, causal=True)
-        m = F.layer_norm(x, (D,), *s.f_m_norm)  # (J, L, D)
-        hs = D // H
-        q = F.linear(m, *s.sigma_q).view(J, L, H, hs).transpose(1, 2).reshape(J * H, L, hs)
-        scores = torch.bmm(q.to(s.sigma_dtype), s.keys_t)  # (J*H, L, N)
-        torch.softmax(scores, -1, out=scores)  # in place: one (J*H, L, N) write fewer, ~8% of sigma
-        y = torch.bmm(scores, s.values).float()  # (J*H, L, hs)
-        x = F.linear(y.view(J, H, L, hs).transpose(1, 2).reshape(J, L, D), *s.sigma_out)  # v_hat (J, L, D)
-        *first, last = s.h
-        for block in first:
-            x = block(x, H, causal=True)
-        x = last(x, H, causal=True, last_only=True)  # (J, 1, D)
-        y = F.layer_norm(x.view(J, D), (D,), *s.h_norm)
-        return torch.tanh(F.linear(y, *s.head)).view(J)
+        return self.buffer[:, i + T + 1 - L:i + T + 1]
+
+
+@torch.inference_mode()
+def step_many(policies: Sequence[FastStepPolicy], states: torch.Tensor) -> torch.Tensor:
+    """One control step of K sessions of the same ``ServingModel`` at once: states (K, J, 3) -> (K, J).
+
+    Each row equals that policy's own ``step``. sigma's keys and values are streamed once for all K (it
+    is memory-bound), and every other op runs once instead of K times. Windows of different lengths
+    (sessions in their first T steps) are right-padded: f_m and h are causal, so a valid position never
+    sees the padding, and h's last block reads each row's own last position.
+    """
+    s = policies[0].serving
+    if any(p.serving is not s for p in policies):
+        raise ValueError("step_many needs policies of one ServingModel")
+    H = s.heads
+    J, _, D = s.embed_weight.shape
+    K = len(policies)
+    x = torch.baddbmm(s.embed_bias, states.transpose(0, 1), s.embed_weight)  # (J, K, D)
+    x = x.transpose(0, 1)  # (K, J, D)
+    for block in s.f_s:
+        x = block(x, H, s.structure_mask)
+    z = F.layer_norm(x, (D,), *s.f_s_norm)  # (K, J, D)
+    windows = [p.push(zk) for p, zk in zip(policies, z, strict=True)]
+    lengths = [w.shape[1] for w in windows]
+    L = max(lengths)
+    ragged = min(lengths) != L
+    if ragged:  # right-padded to L
+        window = torch.zeros(K, J, L, D)
+        for k, w in enumerate(windows):
+            window[k, :, :w.shape[1]] = w
+    else:
+        window = torch.stack(windows)  # (K, J, L, D)
+    x = (window + s.time_embedding[:L]).view(K * J, L, D)
+    for block in s.f_m:
+        x = block(x, H, causal=True)
+    m = F.layer_norm(x, (D,), *s.f_m_norm)  # (K*J, L, D)
+    hs = D // H
+    # One (J*H, K*L, hs) query matrix per joint and head against that joint's keys: K sessions, one read.
+    q = F.linear(m, *s.sigma_q).view(K, J, L, H, hs).permute(1, 3, 0, 2, 4).reshape(1, J * H, K * L, hs)
+    # SDPA's fused CPU kernel never writes the (K*L, N) scores: 1.6x faster than bmm-softmax-bmm at
+    # K*L=160, N=2500 (equal at K=1). Its fast path wants contiguous 4-d inputs: a transposed view or 3-d
+    # tensors ran 3-6x slower.
+    keys, values = s.keys.unsqueeze(0), s.values.unsqueeze(0)
+    y = F.scaled_dot_product_attention(q.to(s.sigma_dtype), keys, values, scale=1.0).float()
+    y = y.view(J, H, K, L, hs).permute(2, 0, 3, 1, 4).reshape(K * J, L, D)
+    x = F.linear(y, *s.sigma_out)  # v_hat (K*J, L, D)
+    *first, final = s.h
+    for block in first:
+        x = block(x, H, causal=True)
+    last = torch.tensor(lengths).repeat_interleave(J) - 1 if ragged else None
+    x = final(x, H, causal=True, last_only=True, last=last)  # (K*J, 1, D)
+    y = F.layer_norm(x.view(K * J, D), (D,), *s.h_norm)
+    return torch.tanh(F.linear(y, *s.head)).view(K, J)

@@ -132,7 +132,7 @@ def test_bf16_sigma_stays_close(perturb) -> None:
                     torch.rand(1, 30, config.history, J, generator=gen) * 2 - 1, layout)
     fp32 = FastStepPolicy(ServingModel.build(model, cache))
     bf16 = FastStepPolicy(ServingModel.build(model, cache, torch.bfloat16))
-    assert bf16.serving.keys_t.dtype == torch.bfloat16
+    assert bf16.serving.keys.dtype == torch.bfloat16
     deviation = 0.0
     for state in torch.randn(config.history + 2, J, 3, generator=gen):
         a, b = fp32.step(state), bf16.step(state)
