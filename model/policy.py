@@ -29,7 +29,7 @@ from metacontroller.model.errors import AdapterMismatchError
 from metacontroller.model.nn.adapters import model_from_adapter
 from metacontroller.model.nn.batch import TokenLayout
 from metacontroller.model.nn.inference import prepare
-from metacontroller.model.nn.serving import FastStepPolicy, ServingModel
+from metacontroller.model.nn.serving import FastStepPolicy, ServingModel, step_many
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.weights import Backbone
 
@@ -91,11 +91,28 @@ class Policy:
 
     def act(self, qpos: np.ndarray, qvel: np.ndarray, extras: np.ndarray | None = None) -> np.ndarray:
         """One control step: state -> actuator controls (nu,), clipped to ctrlrange."""
-        if torch.get_num_threads() != SERVING_THREADS:  # per thread: a pool thread keeps its old count
-            torch.set_num_threads(SERVING_THREADS)
-        spec = self.runtime.spec
+        use_serving_threads()
+        return self.decode(self.steps.step(self.observe(qpos, qvel, extras)))
+
+    def observe(self, qpos: np.ndarray, qvel: np.ndarray, extras: np.ndarray | None = None) -> torch.Tensor:
+        """The model's normalized state tokens (J, 3) of one observation (the first half of `act`)."""
         features = self.tokenizer(qpos, qvel, extras)[0]
-        state = torch.from_numpy(self.runtime.normalizer(features).astype(np.float32))
-        tokens = self.steps.step(state).numpy().astype(np.float64)
-        tokens[~spec.actuated_mask] = 0.0
-        return self.codec.decode(tokens)
+        return torch.from_numpy(self.runtime.normalizer(features).astype(np.float32))
+
+    def decode(self, tokens: torch.Tensor) -> np.ndarray:
+        """Per-token actions (J,) -> actuator controls (nu,), clipped (the last part of `act`)."""
+        array = tokens.numpy().astype(np.float64)
+        array[~self.runtime.spec.actuated_mask] = 0.0
+        return self.codec.decode(array)
+
+
+def use_serving_threads() -> None:
+    """Call on a thread that steps policies (a pool thread keeps its old count)."""
+    if torch.get_num_threads() != SERVING_THREADS:
+        torch.set_num_threads(SERVING_THREADS)
+
+
+def step_together(policies: Sequence[Policy], states: torch.Tensor) -> torch.Tensor:
+    """One step of sessions of one `AdapterRuntime` at once: states (K, J, 3) -> per-token actions (K, J);
+    row k equals `policies[k]`'s own step (see `step_many`)."""
+    return step_many([p.steps for p in policies], states)

@@ -16,8 +16,9 @@ import numpy as np
 from metacontroller.model.data.format import save
 from metacontroller.model.embodiment import EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError
-from metacontroller.model.policy import AdapterRuntime
+from metacontroller.model.policy import AdapterRuntime, step_together
 from metacontroller.service.auth import Authenticator
+from metacontroller.service.batching import StepBatcher
 from metacontroller.service.demos import DemoLimits, build_trajectories, parse_npz
 from metacontroller.service.errors import (
     ConflictError,
@@ -52,6 +53,13 @@ SESSION_BUSY_SECONDS = 5.0
 
 def new_id(prefix: str) -> str:
     return f"{prefix}_{secrets.token_hex(8)}"
+
+
+@dataclass(frozen=True)
+class LoadedAdapter:
+    runtime: AdapterRuntime
+    batcher: StepBatcher | None
+    """None: batching is off."""
 
 
 @dataclass(frozen=True)
@@ -251,26 +259,39 @@ class Core:
         self.sessions.remove_adapter(id)
         self.blobs.delete(adapter_key(id))
 
-    def _load_runtime(self, record: AdapterRecord) -> AdapterRuntime:
+    def _load_runtime(self, record: AdapterRecord) -> LoadedAdapter:
         backbone = self.backbone.get()
         spec = self.spec(record.owner, record.embodiment_id)
         adapter = load_adapter(self.blobs, record.id, backbone.hash)
         demos = load_demonstrations(self.blobs, record.demonstrations_id)
-        return AdapterRuntime(backbone, adapter, spec, demos)  # encodes the demo features, once
+        runtime = AdapterRuntime(backbone, adapter, spec, demos)  # encodes the demo features, once
+        s = self.settings
+        batcher = (
+            StepBatcher(step_together, s.batch_window_ms / 1e3, s.max_batch_sessions, record.id,
+                        self._observe_batch)
+            if s.batching
+            else None
+        )
+        return LoadedAdapter(runtime, batcher)
+
+    def _observe_batch(self, sessions: int, cpu_seconds: float) -> None:
+        self.metrics.batch_sessions.observe(sessions)
+        self.metrics.batch_cpu_seconds.observe(cpu_seconds)
 
     # --- sessions ---------------------------------------------------------------------------------------
     def open_session(self, owner: str, adapter_id: str) -> Session:
         record = self.get_adapter(owner, adapter_id)
         self.backbone.get()  # NotReadyError before any loading work
-        runtime = self.adapters.get(adapter_id, lambda: self._load_runtime(record))
+        loaded = self.adapters.get(adapter_id, lambda: self._load_runtime(record))
         session = Session(
             id=new_id("ses"),
             owner=owner,
             adapter_id=adapter_id,
             embodiment_id=record.embodiment_id,
-            spec=runtime.spec,
+            spec=loaded.runtime.spec,
             task=record.task,
-            policy=runtime.new_policy(),
+            policy=loaded.runtime.new_policy(),
+            batcher=loaded.batcher,
         )
         self.sessions.add(session)
         return session
@@ -299,9 +320,12 @@ class Core:
             if reset:
                 session.policy.reset()
                 session.step = 0
-            action = session.policy.act(
-                frame["qpos"], frame["qvel"], frame["extras"] if spec.extras_dim else None
-            )
+            extras = frame["extras"] if spec.extras_dim else None
+            if session.batcher is None:
+                action = session.policy.act(frame["qpos"], frame["qvel"], extras)
+            else:  # tokenized here, so a frame the tokenizer rejects fails only this call
+                state = session.policy.observe(frame["qpos"], frame["qvel"], extras)
+                action = session.policy.decode(session.batcher.step(session.policy, state))
             step = session.step
             session.step += 1
             seconds = time.perf_counter() - started
@@ -313,7 +337,10 @@ class Core:
         )
 
     def close_session(self, owner: str, session_id: str) -> None:
+        session = self.sessions.get(owner, session_id)
         self.sessions.remove(owner, session_id)
+        if session.batcher is not None:
+            session.batcher.forget(session.policy)
 
 
 def _frame(name: str, values: Sequence[float], width: int) -> np.ndarray:

@@ -41,6 +41,18 @@ class Metrics:
             buckets=LATENCY_BUCKETS,
             registry=self.registry,
         )
+        self.batch_sessions = Histogram(
+            "metacontroller_batch_sessions",
+            "Sessions stepped together in one batched step.",
+            buckets=(1, 2, 4, 8, 12, 16, 24, 32, 64),
+            registry=self.registry,
+        )
+        self.batch_cpu_seconds = Histogram(
+            "metacontroller_batch_cpu_seconds",
+            "CPU time of one batched step on its worker thread.",
+            buckets=LATENCY_BUCKETS,
+            registry=self.registry,
+        )
         sessions = Gauge("metacontroller_active_sessions", "Open control sessions.", registry=self.registry)
         sessions.set_function(active_sessions)
         self.registry.register(_JobCounts(job_counts))

@@ -108,6 +108,8 @@ class Session:
     task: str
     policy: Any
     """`metacontroller.model.policy.Policy`: stateful (its history window), so one caller at a time."""
+    batcher: Any = None
+    """The adapter's `StepBatcher`, or None: the session steps on its caller's thread."""
     step: int = 0
     last_used: float = field(default_factory=time.monotonic)
     lock: threading.Lock = field(default_factory=threading.Lock)

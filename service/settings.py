@@ -75,6 +75,13 @@ class Settings(BaseSettings):
     torch_threads: int = Field(1, ge=0)
     """torch intra-op threads (0: torch's default, one per core). One suits serving: a batch-1 step is too
     small to split, and on a busy machine OpenMP barrier waits made a step ~10x slower with two threads."""
+    batching: bool = True
+    """Step concurrent sessions of one adapter together, on one worker thread per adapter (false: every
+    act runs its own batch-1 step on its request thread)."""
+    batch_window_ms: float = Field(1.5, ge=0)
+    """How long a batch waits for the adapter's other active sessions after its first step arrived."""
+    max_batch_sessions: int = Field(32, gt=0)
+    """Most sessions in one batched step."""
     grpc_workers: int = Field(0, ge=0)
     """gRPC handler threads (0: `max_concurrent_requests`). A stream holds its thread for its whole life, so
     fewer threads than admitted calls would leave admitted calls waiting."""
