@@ -320,11 +320,11 @@ class Core:
             if reset:
                 session.policy.reset()
                 session.step = 0
-            extras = frame["extras"] if spec.extras_dim else None
+            frame_extras = frame["extras"] if spec.extras_dim else None
             if session.batcher is None:
-                action = session.policy.act(frame["qpos"], frame["qvel"], extras)
+                action = session.policy.act(frame["qpos"], frame["qvel"], frame_extras)
             else:  # tokenized here, so a frame the tokenizer rejects fails only this call
-                state = session.policy.observe(frame["qpos"], frame["qvel"], extras)
+                state = session.policy.observe(frame["qpos"], frame["qvel"], frame_extras)
                 action = session.policy.decode(session.batcher.step(session.policy, state))
             step = session.step
             session.step += 1

@@ -117,7 +117,7 @@ def build_trajectories(
             )
         for name, array in arrays.items():
             # Stored as float16 (FORMAT.md): a finite value past its range would silently become inf.
-            over = (
+            over: np.ndarray | list = (
                 np.argwhere(np.isfinite(array) & (np.abs(array) > FLOAT16_MAX))
                 if DTYPES[name] == np.float16
                 else []

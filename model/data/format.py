@@ -131,5 +131,6 @@ def to_bytes(trajectory: Trajectory) -> bytes:
     """The file's bytes (what a client uploads)."""
     buffer = io.BytesIO()
     arrays = {name: np.asarray(getattr(trajectory, name), dtype=dtype) for name, dtype in DTYPES.items()}
-    np.savez_compressed(buffer, **arrays, meta=np.array(json.dumps(asdict(trajectory.meta))))
+    arrays["meta"] = np.array(json.dumps(asdict(trajectory.meta)))
+    np.savez_compressed(buffer, **arrays)  # type: ignore[arg-type]  # numpy's stub reads **kwds as allow_pickle
     return buffer.getvalue()

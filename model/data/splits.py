@@ -45,7 +45,13 @@ def default_splits() -> Splits:
 def load_splits(root: Path | None = None) -> Splits:
     """The committed splits (`datasets/splits.json`)."""
     raw = json.loads(((root or datasets_root()) / SPLITS_FILE).read_text())
-    return Splits(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+    return Splits(
+        eval_seeds=tuple(raw["eval_seeds"]),
+        selection_seeds=tuple(raw["selection_seeds"]),
+        five_shot=tuple(raw["five_shot"]),
+        three_shot=tuple(raw["three_shot"]),
+        min_demos=int(raw["min_demos"]),
+    )
 
 
 def write_splits(splits: Splits, root: Path | None = None) -> Path:

@@ -145,7 +145,7 @@ def serving_latency(config: ModelConfig, J: int, support_keys: int = 2500,
     layout = TokenLayout(kind=kind, actuated=kind != GLOBAL, position=torch.arange(J))
     S = support_keys // T
     cache = prepare(model, torch.randn(1, S, T, J, 3), torch.rand(1, S, T, J) * 2 - 1, layout)
-    policies = {
+    policies: dict[str, StepPolicy | FastStepPolicy] = {
         "StepPolicy (reference)": StepPolicy(model, cache),
         "FastStepPolicy fp32": FastStepPolicy(ServingModel.build(model, cache)),
         "FastStepPolicy bf16 sigma": FastStepPolicy(ServingModel.build(model, cache, torch.bfloat16)),

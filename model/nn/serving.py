@@ -93,7 +93,7 @@ class DenseBlock:
         q, k, v = qkv.permute(2, 0, 3, 1, 4)  # (B, H, L, hs) each, strided views
         if last_only and last is None:  # the last position attends to every position: no mask needed
             q, x, causal = q[:, :, -1:], x[:, -1:], False
-        elif last_only:
+        elif last_only and last is not None:
             rows = torch.arange(B)
             q, x, causal = q[rows, :, last].unsqueeze(2), x[rows, last].unsqueeze(1), False
             mask = (torch.arange(L) <= last.unsqueeze(1)).view(B, 1, 1, L)
@@ -106,7 +106,8 @@ class DenseBlock:
 
 
 def _stack(stack: Stack, slot: int | None) -> tuple[tuple[DenseBlock, ...], Pair]:
-    return tuple(DenseBlock.fold(b, slot) for b in stack.blocks), _norm(stack.ln_f, slot)
+    blocks: Sequence[Block] = stack.blocks  # type: ignore[assignment]  # an nn.ModuleList of Blocks
+    return tuple(DenseBlock.fold(b, slot) for b in blocks), _norm(stack.ln_f, slot)
 
 
 @dataclass(frozen=True)

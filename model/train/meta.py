@@ -215,7 +215,8 @@ def train(config: TrainConfig) -> Backbone:
         step += 1
         losses.append(loss.item())
         episodes += config.batch_size * world
-        if writer and (step % config.log_every == 0 or step == config.steps):
+        log_now = step % config.log_every == 0 or step == config.steps
+        if metrics is not None and writer is not None and log_now:
             seconds = time.perf_counter() - started
             writer.writerow(
                 [step, f"{np.mean(losses):.5f}", f"{lr:.3e}", f"{episodes / seconds:.2f}", f"{seconds:.1f}"]

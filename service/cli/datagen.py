@@ -69,8 +69,8 @@ def run(args: Args) -> int:
         print(f"datagen: unknown task {args.task!r}; see `metacontroller suite list`", file=sys.stderr)
         return 2
     root = args.root or datasets_root()
-    tasks = _order(list(TASKS)) if args.all else [args.task]
-    jobs = []
+    tasks = _order(list(TASKS)) if args.all or args.task is None else [args.task]
+    jobs: list[tuple[str, int, str, int, Path]] = []
     for task in tasks:
         count = args.episodes or (15 if TASKS[task].split == "test" else 30)
         kind = args.expert or default_kind(task)
