@@ -5,18 +5,23 @@ trajectories. An episode draws S support windows and Q query windows of `history
 sets of its trajectories, so the query is predicted from other demonstrations than its own. Small
 embodiments are packed along the joint axis: a row of `pack_tokens` tokens holds several independent
 episodes of the same (embodiment, task), told apart by `group` (f_s attends only within a group).
+
+Sampling needs only numpy and torch (a GPU machine without MuJoCo can meta-train from saved tokens);
+only `tokenize` needs the embodiment's model, so it imports it when called.
 """
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import torch
 
-from metacontroller.model.embodiment import ActionCodec, EmbodimentSpec, Normalizer, StateTokenizer
 from metacontroller.model.errors import InvalidDataError
 from metacontroller.model.nn.batch import PAD, EpisodeBatch
+
+if TYPE_CHECKING:
+    from metacontroller.model.embodiment import EmbodimentSpec, Normalizer
 
 MIN_DEMO_STEPS = 10
 """A demonstration must fill at least one history window."""
@@ -35,27 +40,33 @@ class Demo(Protocol):
 class TokenizedTask:
     """Normalized tokens of one (embodiment, task)'s trajectories, ready for window sampling."""
 
-    spec: EmbodimentSpec
+    kind_ids: np.ndarray
+    """(J,) token kinds of the embodiment (EmbodimentSpec.kind_ids)."""
+    actuated: np.ndarray
+    """(J,) bool: the token receives an action."""
     states: list[np.ndarray]
     """Per trajectory (T_i, J, 3) float32 normalized features."""
     actions: list[np.ndarray]
     """Per trajectory (T_i, J) float32 token actions in [-1, 1]."""
-    normalizer: Normalizer
+    normalizer: dict[str, Any]
+    """The normalization the states went through (`Normalizer.to_dict()`)."""
     stages: tuple[int, ...] = ()
     """Per trajectory expert stage id (quality level); adjacent stages are sampled together."""
 
     @property
     def num_tokens(self) -> int:
-        return self.spec.num_tokens
+        return len(self.kind_ids)
 
 
 def tokenize(
-    spec: EmbodimentSpec,
+    spec: "EmbodimentSpec",
     demos: Sequence[Demo],
-    normalizer: Normalizer | None = None,
+    normalizer: "Normalizer | None" = None,
     stages: Sequence[int] = (),
 ) -> TokenizedTask:
     """Tokenize demos; fit the normalizer on them unless one is given."""
+    from metacontroller.model.embodiment import ActionCodec, Normalizer, StateTokenizer
+
     if not demos:
         raise InvalidDataError("at least one demonstration is required")
     for i, d in enumerate(demos):
@@ -67,7 +78,9 @@ def tokenize(
     normalizer = normalizer or Normalizer.fit(spec, np.concatenate(features))
     states = [normalizer(f).astype(np.float32) for f in features]
     actions = [codec.encode(d.action).astype(np.float32) for d in demos]
-    return TokenizedTask(spec, states, actions, normalizer, tuple(stages))
+    return TokenizedTask(
+        spec.kind_ids, spec.actuated_mask, states, actions, normalizer.to_dict(), tuple(stages)
+    )
 
 
 def split_support_query(count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -132,10 +145,10 @@ def sample_episodes(
         J = task.num_tokens
         for instance in range(J_row // J):
             cols = slice(instance * J, (instance + 1) * J)
-            kind[b, cols] = task.spec.kind_ids
+            kind[b, cols] = task.kind_ids
             group[b, cols] = instance
             position[b, cols] = np.arange(J)
-            actuated[b, cols] = task.spec.actuated_mask
+            actuated[b, cols] = task.actuated
             pool = np.arange(len(task.states))
             if task.stages:
                 stages = np.asarray(task.stages)

@@ -115,7 +115,7 @@ def finetune(
             "task": task,
             "lora_rank": backbone.config.lora_rank,
             "num_tokens": spec.num_tokens,
-            "normalizer": data.normalizer.to_dict(),
+            "normalizer": data.normalizer,
             "initialized_from": source,
             "metrics": {"steps": step, "demonstrations": len(demos)},
         }

@@ -11,9 +11,15 @@ Args = TrainConfig
 
 
 def run(args: TrainConfig) -> int:
-    from metacontroller.model.train.meta import train
+    from metacontroller.model.train.meta import MetaDataset, train
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    if args.write_tokens:
+        data = MetaDataset.load(args.tasks, args.datasets)
+        args.write_tokens.parent.mkdir(parents=True, exist_ok=True)
+        data.save(args.write_tokens)
+        print(f"{args.write_tokens}: {len(data.tasks)} tasks, {args.write_tokens.stat().st_size} bytes")
+        return 0
     backbone = train(args)
     print(f"backbone {backbone.hash}: {len(backbone.tasks)} tasks, {len(backbone.embodiments)} embodiments")
     return 0

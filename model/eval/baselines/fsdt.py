@@ -98,7 +98,7 @@ def train_fsdt(
         states, actions, valid = windows(batch)
         return bc_loss(model(states), actions, valid, batch.actuated)
 
-    controller = FSDTController(model, spec, data.normalizer)
+    controller = FSDTController(model, spec, Normalizer.from_dict(data.normalizer))
     metrics = fit(model, model.parameters(), sample, loss, fit_config,
                   select=(lambda: select(controller)) if select else None, on_event=on_event)  # fmt: skip
     return controller, metrics

@@ -187,7 +187,8 @@ def meta_train(config: MetaMorphTrainConfig,
                   checkpoint=config.run_dir / "checkpoint.pt")  # fmt: skip
     info = {"tasks": data.task_names, "dataset_hash": data.digest, "metrics": metrics,
             "train_config": {k: str(v) for k, v in asdict(config).items()}}  # fmt: skip
-    checkpoint = MetaMorphCheckpoint(model, dict(data.normalizers), info)
+    normalizers = {e: Normalizer.from_dict(n) for e, n in data.normalizers.items()}
+    checkpoint = MetaMorphCheckpoint(model, normalizers, info)
     checkpoint.save(config.run_dir / "model")
     return checkpoint
 
@@ -237,7 +238,7 @@ def finetune_metamorph(
     def sample(rng: np.random.Generator) -> EpisodeBatch:
         return sample_episodes([data] * B, [0] * B, [0] * B, shape, rng)
 
-    controller = MetaMorphController(model, spec, data.normalizer)
+    controller = MetaMorphController(model, spec, normalizer or Normalizer.from_dict(data.normalizer))
     metrics = fit(model, model.parameters(), sample, model.loss, fit_config,
                   select=(lambda: select(controller)) if select else None, on_event=on_event)  # fmt: skip
     metrics["mode"] = mode

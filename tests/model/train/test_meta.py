@@ -4,6 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from support.demos import write_dataset
 
@@ -65,3 +66,22 @@ def test_torchrun_two_gloo_processes(tmp_path, datasets):
     )
     assert out.returncode == 0, out.stderr[-3000:]
     assert Backbone.load(tmp_path / "ddp" / "backbone").info["steps"] == 2
+
+
+def test_token_file_round_trip_trains_without_the_datasets(tmp_path, datasets):
+    from metacontroller.model.train.meta import MetaDataset
+
+    data = MetaDataset.load(TASKS, datasets)
+    data.save(tmp_path / "tokens.npz")
+    again = MetaDataset.from_file(tmp_path / "tokens.npz")
+    assert again.task_names == data.task_names and again.normalizers == data.normalizers
+    for a, b in zip(again.tasks, data.tasks, strict=True):
+        assert len(a.states) == len(b.states) and np.allclose(a.states[0], b.states[0], atol=1e-2)
+        assert (a.kind_ids == b.kind_ids).all() and a.stages == b.stages
+    backbone = train(tiny(tmp_path, datasets=tmp_path / "missing", tokens=tmp_path / "tokens.npz", steps=2))
+    assert set(backbone.embodiments) == {"pendulum", "cartpole", "reacher"}
+
+
+def test_max_minutes_stops_and_checkpoints(tmp_path, datasets):
+    backbone = train(tiny(tmp_path, datasets, steps=1000, max_minutes=1e-9))
+    assert backbone.info["steps"] == 0 and (tmp_path / "run" / "checkpoint.pt").exists()
