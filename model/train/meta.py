@@ -213,6 +213,29 @@ class MetaDataset:
         return Backbone(model=model, config=config, hash="", embodiments=seen, tasks=tasks, info=info)
 
 
+@torch.no_grad()
+def _initialize_from(model: MetaController, backbone: Backbone, data: MetaDataset) -> None:
+    """Shared weights from `backbone`, and each slot from the same-named embodiment / task slot there.
+
+    Data grows between runs (new tasks, new robots), so slots are matched by name, not by index; slots of
+    robots or tasks the backbone never saw keep their fresh initialization."""
+    from metacontroller.model.nn.adapters import EMBODIMENT, adaptive_parameters
+
+    source = dict(backbone.model.named_parameters())
+    slots = {
+        EMBODIMENT: {i: backbone.embodiments[e].slot for i, e in enumerate(data.embodiment_names)
+                     if e in backbone.embodiments},
+        "task": {i: backbone.tasks[t] for i, t in enumerate(data.task_names) if t in backbone.tasks},
+    }  # fmt: skip
+    kinds = adaptive_parameters(model)
+    for name, param in model.named_parameters():
+        if name not in kinds:
+            param.copy_(source[name])
+            continue
+        for new, old in slots[kinds[name]].items():
+            param[new].copy_(source[name][old])
+
+
 def _distributed() -> tuple[int, int]:
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world > 1 and not dist.is_initialized():
@@ -264,7 +287,7 @@ def train(config: TrainConfig) -> Backbone:
         step = int(state["step"])
         log.info("resumed %s at step %d", checkpoint, step)
     elif config.init:
-        model.load_state_dict(Backbone.load(config.init, device=str(device)).model.state_dict())
+        _initialize_from(model, Backbone.load(config.init, device=str(device)), data)
         log.info("initialized from backbone %s", config.init)
     trained = DistributedDataParallel(model) if world > 1 else model
     shape = EpisodeShape(config.support, config.query, model_config.history, config.pack_tokens)

@@ -85,3 +85,22 @@ def test_token_file_round_trip_trains_without_the_datasets(tmp_path, datasets):
 def test_max_minutes_stops_and_checkpoints(tmp_path, datasets):
     backbone = train(tiny(tmp_path, datasets, steps=1000, max_minutes=1e-9))
     assert backbone.info["steps"] == 0 and (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+def test_init_matches_slots_by_name_when_the_task_set_grows(tmp_path, datasets):
+    import torch
+
+    from metacontroller.model.nn.adapters import adaptive_parameters
+
+    first = train(tiny(tmp_path, datasets, tasks=TASKS[:2], run_dir=tmp_path / "a", steps=2))
+    first.save(tmp_path / "first")
+    grown = train(tiny(tmp_path, datasets, run_dir=tmp_path / "b", steps=0, init=tmp_path / "first"))
+    assert set(grown.tasks) == set(TASKS) and set(first.tasks) == set(TASKS[:2])
+    old, new = dict(first.model.named_parameters()), dict(grown.model.named_parameters())
+    kinds = adaptive_parameters(grown.model)
+    for name, param in new.items():
+        if name not in kinds:
+            assert torch.equal(param, old[name])
+        elif kinds[name] == "task":
+            for task in TASKS[:2]:
+                assert torch.equal(param[grown.tasks[task]], old[name][first.tasks[task]])
