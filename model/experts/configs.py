@@ -26,8 +26,9 @@ _BY_EMBODIMENT = {
     "ball_in_cup": PlannerConfig(samples=128, horizon=25, knots=5, noise=0.5),
     "cartpole": PlannerConfig(samples=64, horizon=50, knots=5),
     "cartpole_two": PlannerConfig(samples=256, horizon=75, knots=8, noise=0.4),
-    # Gait-rate control needs more knots; cheetah rollouts are cheap (one physics step per frame).
-    "cheetah": PlannerConfig(samples=768, horizon=20, knots=8, noise=0.5),
+    # Gait-rate control needs more knots; cheetah rollouts are cheap (one physics step per frame). run, CEM,
+    # seed 0: 768 x 20 steps x 8 knots -> 179 over 200 steps (18 CPU s); this -> 211 (50 s), 626 over 500.
+    "cheetah": PlannerConfig(samples=1536, horizon=30, knots=10, noise=0.5),
     "hopper": PlannerConfig(samples=128, horizon=40, knots=5, noise=0.4),
     "pendulum": PlannerConfig(samples=64, horizon=50, knots=5),
     "point_mass": PlannerConfig(samples=64, horizon=25),
