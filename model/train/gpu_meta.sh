@@ -6,7 +6,9 @@
 #   on the GPU: bash model/train/gpu_meta.sh runs/gpu/tokens.npz MINUTES [field=value ...]
 #               (through the device tool, from the repo root, with carry ["runs/gpu"])
 #
-# field=value pairs override TrainConfig fields (e.g. hidden=192 blocks=4 batch_size=64 steps=20000).
+# field=value pairs override TrainConfig fields (e.g. hidden=128 blocks=3 batch_size=64 steps=20000).
+# The tool brings back files of at most 16 MiB: with 10 robots and 31 tasks, hidden 128 x 3 blocks is
+# 7.2M parameters = 13.8 MiB in fp16; 128 x 4 or 160 x 3 (18+ MiB) would need the weights sharded.
 # A backbone in runs/gpu/backbone (brought back from an earlier run) is continued from. The new backbone
 # (fp16, so each file stays under the 16 MiB the tool brings back) and metrics.csv are written to $OUT.
 set -euo pipefail
