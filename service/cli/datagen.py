@@ -28,6 +28,8 @@ class Args:
     """Control steps per episode (fewer only for smoke tests)."""
     root: Path | None = None
     """Datasets folder (default: `$METACONTROLLER_DATASETS` or the repository's `datasets/`)."""
+    exclude: tuple[str, ...] = ()
+    """With --all: skip these tasks or whole embodiments (e.g. `hopper` while its expert is too weak)."""
 
 
 def _order(tasks: list[str]) -> list[str]:
@@ -70,6 +72,7 @@ def run(args: Args) -> int:
         return 2
     root = args.root or datasets_root()
     tasks = _order(list(TASKS)) if args.all or args.task is None else [args.task]
+    tasks = [t for t in tasks if t not in args.exclude and TASKS[t].embodiment not in args.exclude]
     jobs: list[tuple[str, int, str, int, Path]] = []
     for task in tasks:
         count = args.episodes or (15 if TASKS[task].split == "test" else 30)

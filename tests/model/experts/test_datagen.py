@@ -40,3 +40,14 @@ def test_datagen_cli_resumes_and_summary_reports(tmp_path: Path) -> None:
     row = rows["pendulum-spin"]
     assert row["trajectories"] == 3 and row["steps"] == 24 and row["experts"] == ["cem", "mppi"]
     assert rows["walker-walk"]["trajectories"] == 0
+
+
+def test_datagen_all_excludes_tasks_and_embodiments(tmp_path: Path) -> None:
+    from metacontroller.model.suite import EMBODIMENTS
+
+    others = [e for e in EMBODIMENTS if e != "pendulum"]
+    out = _cli("datagen", "--all", "--exclude", *others, "pendulum-spin", "--episodes", "1", "--steps", "2",
+               "--workers", "1", "--root", str(tmp_path))  # fmt: skip
+    assert "1 trajectories to generate" in out
+    assert TaskDataset("pendulum-swingup", tmp_path).indices == [0]
+    assert not TaskDataset("pendulum-spin", tmp_path)
