@@ -88,11 +88,16 @@ class TrainConfig:
                            n_embodiment_slots=n_embodiments, n_task_slots=n_tasks)  # fmt: skip
 
 
+def warmup_poly_decay(step: int, peak: float, warmup: int, total: int, power: float) -> float:
+    """Learning rate of (0-based) `step`: linear warm-up to `peak`, then polynomial decay to 0 at `total`."""
+    if step < warmup:
+        return peak * (step + 1) / warmup
+    progress = (step - warmup) / max(1, total - warmup)
+    return peak * (1.0 - min(progress, 1.0)) ** power
+
+
 def learning_rate(step: int, config: TrainConfig) -> float:
-    if step < config.warmup:
-        return config.learning_rate * (step + 1) / config.warmup
-    progress = (step - config.warmup) / max(1, config.steps - config.warmup)
-    return config.learning_rate * (1.0 - min(progress, 1.0)) ** config.decay_power
+    return warmup_poly_decay(step, config.learning_rate, config.warmup, config.steps, config.decay_power)
 
 
 @dataclass

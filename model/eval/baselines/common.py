@@ -22,6 +22,7 @@ from metacontroller.model.atomic import write_atomically
 from metacontroller.model.embodiment import ActionCodec, EmbodimentSpec, Normalizer, StateTokenizer
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.nn.batch import EpisodeBatch
+from metacontroller.model.train.meta import warmup_poly_decay
 
 log = logging.getLogger(__name__)
 
@@ -99,12 +100,9 @@ class FitConfig:
 
     def rate(self, step: int) -> float:
         """Learning rate of (0-based) `step`: the schedule of our meta-training (model/train/meta.py)."""
-        if step < self.warmup:
-            return self.learning_rate * (step + 1) / self.warmup
-        if not self.decay:
+        if step >= self.warmup and not self.decay:
             return self.learning_rate
-        progress = (step - self.warmup) / max(1, self.steps - self.warmup)
-        return self.learning_rate * (1.0 - min(progress, 1.0)) ** 0.9
+        return warmup_poly_decay(step, self.learning_rate, self.warmup, self.steps, 0.9)
 
 
 def fit(
