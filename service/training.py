@@ -12,7 +12,8 @@ from pathlib import Path
 from metacontroller.model.data.format import Trajectory, load
 from metacontroller.model.embodiment import EmbodimentSpec
 from metacontroller.model.train.adapter import Adapter
-from metacontroller.model.train.finetune import FinetuneCancelled, FinetuneConfig, finetune
+from metacontroller.model.train.finetune import FinetuneConfig, finetune
+from metacontroller.model.train.loop import TrainingCancelled
 from metacontroller.service.errors import NotFoundError
 from metacontroller.service.jobs import JobContext
 from metacontroller.service.runtime import BackboneHolder
@@ -67,7 +68,7 @@ class FinetuneExecutor:
                 on_event=context.emit,
                 should_stop=context.should_stop,
             )
-        except FinetuneCancelled:
+        except TrainingCancelled:
             raise context.stop_error() from None
         if context.should_stop():  # cancelled after the last step: publish nothing
             raise context.stop_error()

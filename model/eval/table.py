@@ -23,7 +23,6 @@ from metacontroller.model.atomic import write_atomically
 from metacontroller.model.data.splits import load_splits
 from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.errors import InvalidInputError
-from metacontroller.model.eval.baselines.common import FitConfig
 from metacontroller.model.eval.baselines.fsdt import FSDTConfig, train_fsdt
 from metacontroller.model.eval.baselines.metamorph import (
     FinetuneMode,
@@ -34,6 +33,7 @@ from metacontroller.model.eval.fewshot import demo_ids, demonstrations, evaluate
 from metacontroller.model.eval.rollout import Controller, Rollouts, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
 from metacontroller.model.train.finetune import FinetuneConfig
+from metacontroller.model.train.loop import FitConfig
 from metacontroller.model.weights import Backbone, load_backbone
 
 METHODS = {"fsdt": "FS-DT", "metamorph": "MetaMorph", "ours": "Ours"}

@@ -11,18 +11,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import torch
 
 from metacontroller.model.data.episodes import Demo, EpisodeShape, sample_episodes, tokenize
 from metacontroller.model.embodiment import EmbodimentSpec
-from metacontroller.model.errors import InvalidInputError, MetaControllerError
+from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.nn.adapters import extract_adapter, freeze_shared, model_for_new_slot
+from metacontroller.model.nn.batch import EpisodeBatch
 from metacontroller.model.train.adapter import Adapter
+from metacontroller.model.train.loop import FitConfig, fit
 from metacontroller.model.weights import Backbone
-
-
-class FinetuneCancelled(MetaControllerError):
-    """should_stop() asked the run to stop; no adapter was produced."""
 
 
 @dataclass(frozen=True)
@@ -97,18 +94,14 @@ def finetune(
         source_tokens=len(seen.kinds) if seen else None,
         target_tokens=spec.num_tokens if seen else None,
     )
-    model.train()
     trainable = freeze_shared(model)
-    # fused: one kernel for all adapter tensors instead of a loop of small per-tensor updates.
-    optimizer = torch.optim.AdamW(trainable, lr=config.learning_rate, weight_decay=0.0, fused=True)
-    device_type = next(model.parameters()).device.type
-    rng = np.random.default_rng(config.seed)
     shape = EpisodeShape(history=backbone.config.history)
-    losses: list[float] = []
-    curve: list[tuple[int, float]] = []
-    best: tuple[float, int, dict[str, torch.Tensor]] | None = None
+    B = config.batch_size
 
-    def snapshot(step: int) -> Adapter:
+    def sample(rng: np.random.Generator) -> EpisodeBatch:
+        return sample_episodes([data] * B, [0] * B, [0] * B, shape, rng)
+
+    def snapshot() -> Adapter:
         metadata = {
             "backbone_hash": backbone.hash,
             "embodiment_id": spec.id,
@@ -117,40 +110,17 @@ def finetune(
             "num_tokens": spec.num_tokens,
             "normalizer": data.normalizer,
             "initialized_from": source,
-            "metrics": {"steps": step, "demonstrations": len(demos)},
+            "metrics": {"demonstrations": len(demos)},
         }
         return Adapter(tensors=extract_adapter(model, 0, 0), metadata=metadata)
 
-    for step in range(1, config.steps + 1):
-        if should_stop is not None and should_stop():
-            raise FinetuneCancelled(f"cancelled at step {step - 1} of {config.steps}")
-        batch = sample_episodes([data] * config.batch_size, [0] * config.batch_size, [0] * config.batch_size,
-                                shape, rng)  # fmt: skip
-        with torch.autocast(device_type, dtype=torch.bfloat16, enabled=config.bf16):
-            loss, _ = model(batch)  # the loss itself is computed in fp32
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(trainable, 5.0)
-        optimizer.step()
-        losses.append(loss.item())
-        if on_event is not None and (step % config.event_every == 0 or step == config.steps):
-            window = losses[-config.event_every :]
-            on_event({"step": step, "total": config.steps, "loss": sum(window) / len(window)})
-        if select is not None and (
-            (config.select_every and step % config.select_every == 0) or step == config.steps
-        ):
-            score = select(snapshot(step))
-            curve.append((step, score))
-            if on_event is not None:
-                on_event({"step": step, "total": config.steps, "selection_score": score})
-            if best is None or score > best[0]:
-                best = (score, step, extract_adapter(model, 0, 0))
-    model.eval()
-    adapter = snapshot(config.steps)
-    metrics = adapter.metadata["metrics"]
-    metrics["final_loss"] = float(np.mean(losses[-config.event_every :]))
-    metrics["seconds"] = time.perf_counter() - started
-    if best is not None:
-        adapter.tensors = best[2]
-        metrics.update(selected_step=best[1], selection_score=best[0], curve=curve)
+    fit_config = FitConfig(steps=config.steps, batch_size=B, learning_rate=config.learning_rate,
+                           select_every=config.select_every, seed=config.seed, event_every=config.event_every,
+                           bf16=config.bf16)  # fmt: skip
+    metrics = fit(model, trainable, sample, lambda batch: model(batch)[0], fit_config,
+                  select=(lambda: select(snapshot())) if select else None, on_event=on_event,
+                  should_stop=should_stop)  # fmt: skip
+    adapter = snapshot()  # the model now holds the selected (or the last) snapshot
+    adapter.metadata["metrics"].update(metrics)
+    adapter.metadata["metrics"]["seconds"] = time.perf_counter() - started
     return adapter

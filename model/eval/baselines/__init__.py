@@ -1,6 +1,6 @@
 """Table-1 baselines behind the rollout controller interface (reset / act): FS-DT and MetaMorph."""
 
-from metacontroller.model.eval.baselines.common import FitConfig, TokenController, fit
+from metacontroller.model.eval.baselines.common import TokenController
 from metacontroller.model.eval.baselines.fsdt import FSDT, FSDTConfig, FSDTController, train_fsdt
 from metacontroller.model.eval.baselines.metamorph import (
     MetaMorph,
@@ -16,7 +16,6 @@ __all__ = [
     "FSDT",
     "FSDTConfig",
     "FSDTController",
-    "FitConfig",
     "MetaMorph",
     "MetaMorphCheckpoint",
     "MetaMorphConfig",
@@ -24,7 +23,6 @@ __all__ = [
     "MetaMorphTrainConfig",
     "TokenController",
     "finetune_metamorph",
-    "fit",
     "meta_train",
     "train_fsdt",
 ]

@@ -29,10 +29,11 @@ from metacontroller.model.atomic import write_atomically
 from metacontroller.model.data.episodes import Demo, EpisodeShape, sample_episodes, tokenize
 from metacontroller.model.embodiment import MAX_TOKENS, TOKEN_FEATURES, EmbodimentSpec, Normalizer
 from metacontroller.model.errors import InvalidDataError
-from metacontroller.model.eval.baselines.common import FitConfig, TokenController, bc_loss, fit, windows
+from metacontroller.model.eval.baselines.common import TokenController, bc_loss, windows
 from metacontroller.model.nn.batch import GLOBAL, HINGE, SLIDE, EpisodeBatch
 from metacontroller.model.nn.blocks import Stack, dropout
 from metacontroller.model.nn.config import ModelConfig
+from metacontroller.model.train.loop import FitConfig, fit
 from metacontroller.model.train.meta import MetaDataset, TrainConfig
 from metacontroller.model.weights.backbone import file_hash
 

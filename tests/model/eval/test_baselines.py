@@ -8,7 +8,6 @@ import torch
 from support.demos import rollout_demos, write_dataset
 
 from metacontroller.model.eval.baselines import (
-    FitConfig,
     FSDTConfig,
     MetaMorph,
     MetaMorphCheckpoint,
@@ -19,6 +18,7 @@ from metacontroller.model.eval.baselines import (
     train_fsdt,
 )
 from metacontroller.model.eval.baselines.common import bc_loss
+from metacontroller.model.train.loop import FitConfig
 
 TINY_FSDT = FSDTConfig(hidden=32, heads=2, blocks=1, history=4, dropout=0.0)
 TRAIN_TASKS = ("pendulum-swingup", "reacher-hard")

@@ -7,7 +7,8 @@ from metacontroller.model.errors import AdapterMismatchError, InvalidDataError, 
 from metacontroller.model.nn.adapters import adaptive_parameters
 from metacontroller.model.policy import AdapterRuntime
 from metacontroller.model.train.adapter import Adapter
-from metacontroller.model.train.finetune import FinetuneCancelled, FinetuneConfig, finetune
+from metacontroller.model.train.finetune import FinetuneConfig, finetune
+from metacontroller.model.train.loop import TrainingCancelled
 from metacontroller.model.weights import Backbone, SeenEmbodiment
 
 
@@ -60,7 +61,7 @@ def test_new_robot_starts_from_the_closest_seen_layout(tiny_backbone):
 
 def test_cancel_and_bad_inputs(tiny_backbone):
     env, demos = rollout_demos("pendulum-swingup", count=1, steps=20)
-    with pytest.raises(FinetuneCancelled, match="cancelled at step 0"):
+    with pytest.raises(TrainingCancelled, match="cancelled at step 0"):
         finetune(tiny_backbone, env.spec, demos, env.name, should_stop=lambda: True)
     with pytest.raises(InvalidDataError, match="at least 10 needed"):
         finetune(tiny_backbone, env.spec, [rollout_demos("pendulum-swingup", 1, steps=5)[1][0]], env.name)

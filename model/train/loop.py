@@ -1,0 +1,147 @@
+"""One training loop for every learner that is not meta-training: our adapter fine-tuning, FS-DT from
+scratch and MetaMorph's meta-training and fine-tuning.
+
+AdamW on the given parameters, warm-up (+ optional polynomial decay), gradient clipping, optional bf16
+autocast, periodic loss events, cooperative cancellation, optional resumable checkpoints, and best-snapshot
+selection with a learning curve. Meta-training (`model/train/meta.py`) has its own loop because of DDP,
+packing and its metrics log.
+"""
+
+import logging
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from metacontroller.model.atomic import write_atomically
+from metacontroller.model.errors import InvalidInputError, MetaControllerError
+from metacontroller.model.nn.batch import EpisodeBatch
+from metacontroller.model.train.meta import warmup_poly_decay
+
+log = logging.getLogger(__name__)
+
+
+class TrainingCancelled(MetaControllerError):
+    """should_stop() asked the run to stop; nothing was produced."""
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    steps: int = 300
+    """Optimizer steps (our fine-tuning's default: 300)."""
+    batch_size: int = 8
+    """Rows per step (as our fine-tuning: each row holds support + query windows of the task)."""
+    learning_rate: float = 1e-3
+    warmup: int = 0
+    """Linear warm-up steps (0: none)."""
+    decay: bool = False
+    """Polynomial decay after warm-up (meta-training); fine-tuning keeps a constant rate."""
+    grad_clip: float = 5.0
+    select_every: int = 0
+    """With a selector, score a snapshot every this many steps (and at the end); keep the best."""
+    seed: int = 0
+    event_every: int = 10
+    """Report the mean loss every this many steps."""
+    checkpoint_every: int = 0
+    """With a checkpoint path, save model + optimizer every this many steps (and at the end)."""
+    bf16: bool = False
+    """bf16 autocast of forward and backward (the loss itself is computed in fp32)."""
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "batch_size", "event_every"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise InvalidInputError(f"{name} must be a positive integer, got {value!r}")
+        if not 0.0 < self.learning_rate <= 1.0:
+            raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
+
+    def rate(self, step: int) -> float:
+        """Learning rate of (0-based) `step`: the schedule of our meta-training (model/train/meta.py)."""
+        if step >= self.warmup and not self.decay:
+            return self.learning_rate
+        return warmup_poly_decay(step, self.learning_rate, self.warmup, self.steps, 0.9)
+
+
+def fit(
+    model: nn.Module,
+    parameters: Iterable[nn.Parameter],
+    sample: Callable[[np.random.Generator], EpisodeBatch],
+    loss: Callable[[EpisodeBatch], torch.Tensor],
+    config: FitConfig,
+    select: Callable[[], float] | None = None,
+    on_event: Callable[[dict[str, Any]], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    checkpoint: Path | None = None,
+) -> dict[str, Any]:
+    """Train the `parameters` of `model` that require grad on sampled batches; return metrics. The model
+    ends on the CPU in eval mode, holding the best snapshot under `select` (if given) or the last one.
+
+    `select` scores the model as it is (e.g. the mean return on the selection states, never the evaluation
+    states). `should_stop` is polled before every step; True raises TrainingCancelled. With `checkpoint`,
+    a run resumes from it (model, optimizer, step) and saves it as it goes.
+    """
+    started = time.perf_counter()
+    device = torch.device(config.device)
+    model.to(device).train()
+    trainable = [p for p in parameters if p.requires_grad]
+    # fused: one kernel for all tensors instead of a loop of small per-tensor updates (adapters are many).
+    optimizer = torch.optim.AdamW(trainable, lr=config.learning_rate, weight_decay=0.0, fused=True)
+    step = 0
+    if checkpoint is not None and checkpoint.exists():
+        state = torch.load(checkpoint, map_location=device, weights_only=False)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        step = int(state["step"])
+        log.info("resumed %s at step %d", checkpoint, step)
+    # A resumed run continues with fresh but reproducible batches: the seed mixes in the step.
+    rng = np.random.default_rng([config.seed, step])
+    losses: list[float] = []
+    curve: list[tuple[int, float]] = []
+    best: tuple[float, int, list[torch.Tensor]] | None = None
+    while step < config.steps:
+        if should_stop is not None and should_stop():
+            raise TrainingCancelled(f"cancelled at step {step} of {config.steps}")
+        for group in optimizer.param_groups:
+            group["lr"] = config.rate(step)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
+            value = loss(sample(rng).to(device))
+        optimizer.zero_grad(set_to_none=True)
+        value.backward()
+        torch.nn.utils.clip_grad_norm_(trainable, config.grad_clip)
+        optimizer.step()
+        step += 1
+        losses.append(value.item())
+        last = step == config.steps
+        if on_event is not None and (step % config.event_every == 0 or last):
+            window = losses[-config.event_every:]
+            on_event({"step": step, "total": config.steps, "loss": sum(window) / len(window)})
+        if checkpoint is not None and ((config.checkpoint_every and step % config.checkpoint_every == 0)
+                                       or last):
+            state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step}
+            write_atomically(checkpoint, lambda tmp, state=state: torch.save(state, tmp))
+        if select is not None and ((config.select_every and step % config.select_every == 0) or last):
+            model.cpu().eval()
+            score = select()
+            model.to(device).train()
+            curve.append((step, score))
+            if on_event is not None:
+                on_event({"step": step, "total": config.steps, "selection_score": score})
+            if best is None or score > best[0]:
+                # Only the trained tensors change: keep those, not a copy of the whole (frozen) model.
+                best = (score, step, [p.detach().cpu().clone() for p in trainable])
+    model.cpu().eval()
+    metrics: dict[str, Any] = {"steps": step, "seconds": time.perf_counter() - started}
+    if losses:
+        metrics["final_loss"] = float(np.mean(losses[-config.event_every:]))
+    if best is not None:
+        with torch.no_grad():
+            for p, kept in zip(trainable, best[2], strict=True):
+                p.copy_(kept)
+        metrics.update(selected_step=best[1], selection_score=best[0], curve=curve)
+    return metrics
