@@ -1,4 +1,9 @@
-"""Summarize the datasets: per task its split, trajectories, steps, expert, returns and CPU time spent."""
+"""Summarize the datasets: per task its split, trajectories, steps, expert, returns and CPU time spent.
+
+`metacontroller data summary --write` also writes the committed score table: `datasets/scores.json` and
+`datasets/SCORES.md` (the table the README shows), with each task's published reference and a flag where
+the expert is below its quality bar (`model/experts/references.py`).
+"""
 
 import json
 import math
@@ -17,6 +22,8 @@ class Args:
     """Print JSON instead of a table."""
     root: Path | None = None
     """Datasets folder (default: `$METACONTROLLER_DATASETS` or the repository's `datasets/`)."""
+    write: bool = False
+    """Also write ROOT/scores.json and ROOT/SCORES.md (the committed score table)."""
 
 
 def _mean_stderr(values: list[float]) -> tuple[float | None, float | None]:
@@ -33,6 +40,7 @@ def summarize(root: Path | None = None) -> list[dict]:
     """One row per task; the expert return is over the top-stage trajectories (the demonstrating agent)."""
     from metacontroller.model.data.store import TaskDataset
     from metacontroller.model.eval.random_baseline import RANDOM_RETURNS_FILE, load_random_returns
+    from metacontroller.model.experts.references import REFERENCE_RETURNS, quality_bar
     from metacontroller.model.suite import TASKS
 
     random = load_random_returns() if RANDOM_RETURNS_FILE.exists() else {}
@@ -52,22 +60,56 @@ def summarize(root: Path | None = None) -> list[dict]:
             "expert_return_stderr": stderr,
             "random_return": random.get(name),
             "cpu_seconds": sum(m.cpu_seconds for m in metas),
+            "reference_return": REFERENCE_RETURNS.get(name),
+            "weak": mean is not None and (bar := quality_bar(name)) is not None and mean < bar,
         })
     return rows
 
 
+def _fmt(x: float | None, spec: str = ".1f") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def markdown(rows: list[dict]) -> str:
+    """The score table: expert return (mean ± s.e. of the top stage) against random and the reference."""
+    lines = ["| task | split | trajectories | expert | expert return | random | reference | CPU h |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        expert = f"{_fmt(r['expert_return_mean'])} ± {_fmt(r['expert_return_stderr'])}"
+        if r["weak"]:
+            expert = f"**{expert}** (weak)"
+        experts = ", ".join(r["experts"]) or "-"
+        lines.append(f"| {r['task']} | {r['split']} | {r['trajectories']} | {experts} | "
+                     f"{expert if r['trajectories'] else '-'} | {_fmt(r['random_return'])} | "
+                     f"{_fmt(r['reference_return'], '.0f')} | {r['cpu_seconds'] / 3600:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_scores(rows: list[dict], root: Path) -> None:
+    from metacontroller.model.atomic import write_atomically
+
+    header = ("Expert demonstrations per task (`metacontroller data summary --write`). Expert return: "
+              "mean ± standard error over the top-stage trajectories, out of ~1,000; reference: published "
+              "state-based results (none for this project's custom tasks); weak: below its quality bar "
+              "(60% of the reference; hopper-hop: 200).\n\n")
+    text = json.dumps(rows, indent=1) + "\n"
+    write_atomically(root / "scores.json", lambda tmp: Path(tmp).write_text(text))
+    write_atomically(root / "SCORES.md", lambda tmp: Path(tmp).write_text(header + markdown(rows)))
+
+
 def run(args: Args) -> int:
+    from metacontroller.model.data.store import datasets_root
+
     rows = summarize(args.root)
+    if args.write:
+        write_scores(rows, args.root or datasets_root())
     if args.json:
         print(json.dumps(rows, indent=1))
         return 0
 
-    def fmt(x: float | None, spec: str = ".1f") -> str:
-        return "-" if x is None else format(x, spec)
-
     print(f"{'task':28s} {'split':5s} {'traj':>5s} {'expert':>14s} {'random':>7s} {'cpu-h':>6s}  stages")
     for r in rows:
-        expert = f"{fmt(r['expert_return_mean'])}±{fmt(r['expert_return_stderr'])}"
+        expert = f"{_fmt(r['expert_return_mean'])}±{_fmt(r['expert_return_stderr'])}"
         print(f"{r['task']:28s} {r['split']:5s} {r['trajectories']:5d} {expert:>14s} "
-              f"{fmt(r['random_return']):>7s} {r['cpu_seconds'] / 3600:6.2f}  {r['stages']}")
+              f"{_fmt(r['random_return']):>7s} {r['cpu_seconds'] / 3600:6.2f}  {r['stages']}")
     return 0

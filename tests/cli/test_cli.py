@@ -46,3 +46,18 @@ def test_embodiment_inspect_bad_file(tmp_path):
     path.write_text("<mujoco><worldbody>")
     out = metacontroller("embodiment", "inspect", str(path))
     assert out.returncode == 1 and "not well-formed XML" in out.stderr
+
+
+def test_data_summary_writes_the_score_table(tmp_path):
+    from support.demos import write_dataset
+
+    write_dataset(tmp_path, "cartpole-swingup", count=2)  # return 0: far below the 850 reference
+    write_dataset(tmp_path, "ball_in_cup-spin", count=2)  # a custom task: no reference, never flagged
+    out = metacontroller("data", "summary", "--write", "--root", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    rows = {r["task"]: r for r in json.loads((tmp_path / "scores.json").read_text())}
+    assert len(rows) == 39 and rows["cartpole-swingup"]["trajectories"] == 2
+    assert rows["cartpole-swingup"]["weak"] and rows["cartpole-swingup"]["reference_return"] == 850
+    assert not rows["ball_in_cup-spin"]["weak"] and rows["ball_in_cup-spin"]["reference_return"] is None
+    table = (tmp_path / "SCORES.md").read_text()
+    assert "| cartpole-swingup | train | 2 | random | **" in table and "(weak)" in table

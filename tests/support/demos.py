@@ -32,7 +32,8 @@ def write_dataset(root, task: str, count: int, steps: int = 30) -> None:
     env, demos = rollout_demos(task, count, steps)
     for index, d in enumerate(demos):
         meta = TrajectoryMeta(task=task, embodiment=env.info.embodiment, embodiment_id=env.spec.id,
-                              expert="random", stage=index, seed=index, index=index, steps=steps)  # fmt: skip
+                              expert="random", stage=index, seed=index, index=index, steps=steps,
+                              episode_return=0.0)  # fmt: skip
         trajectory = Trajectory(qpos=d.qpos, qvel=d.qvel, extras=d.extras, action=d.action,
                                 reward=np.zeros(steps), init_state=np.zeros(3), meta=meta)  # fmt: skip
         path = trajectory_path(root, task, index)
