@@ -10,11 +10,11 @@ its barrier spin-waits made a step take ~1 s. torch has no per-thread setting, s
 process default for threads started later (e.g. fine-tuning jobs in the server process); on a 2-core
 serving host that is wanted too, since a multi-threaded job would fight the sessions for the cores.
 
-sigma precision: fp32 by default (equals the reference path to ~1e-7). `METACONTROLLER_SIGMA_BF16=1` (or
-`AdapterRuntime(sigma_dtype=torch.bfloat16)`) runs sigma in bf16: ~1.3x faster at J=16 on this CPU, but
-its action error grows with the head's gain and the sharpness of sigma's attention (2e-3 on a random
-model, 4e-2 with a 20x larger head), so it is opt-in. Numbers: `python -m metacontroller.model.nn.bench
---serving`.
+Precision: fp32 by default (equals the reference path to ~1e-7). `METACONTROLLER_SERVING_BF16=1` (or
+`AdapterRuntime(dtype=torch.bfloat16)`) runs the whole step in bf16: about as fast for one session and
+~1.5x faster for 8-16 sessions stepped together on this CPU, but actions then differ from fp32 by up to
+~1e-2 (more with a sharper sigma attention or a larger head gain), so it is opt-in. Numbers: `python -m
+metacontroller.model.nn.bench --serving`.
 """
 
 import os
@@ -35,17 +35,17 @@ from metacontroller.model.weights import Backbone
 
 SERVING_THREADS = 1
 """torch intra-op threads of a thread serving control steps (see the module docstring)."""
-SIGMA_BF16_ENV = "METACONTROLLER_SIGMA_BF16"
-"""Set to 1 to run sigma in bf16 when `AdapterRuntime` is not given a `sigma_dtype`."""
+SERVING_BF16_ENV = "METACONTROLLER_SERVING_BF16"
+"""Set to 1 to serve in bf16 when `AdapterRuntime` is not given a `dtype`."""
 
 
-def default_sigma_dtype() -> torch.dtype:
-    return torch.bfloat16 if os.environ.get(SIGMA_BF16_ENV, "") == "1" else torch.float32
+def default_serving_dtype() -> torch.dtype:
+    return torch.bfloat16 if os.environ.get(SERVING_BF16_ENV, "") == "1" else torch.float32
 
 
 class AdapterRuntime:
     def __init__(self, backbone: Backbone, adapter: Adapter, spec: EmbodimentSpec, demos: Sequence[Demo],
-                 sigma_dtype: torch.dtype | None = None):
+                 dtype: torch.dtype | None = None):
         if adapter.backbone_hash != backbone.hash:
             raise AdapterMismatchError(
                 f"adapter was trained on backbone {adapter.backbone_hash!r}, not {backbone.hash!r}"
@@ -71,7 +71,7 @@ class AdapterRuntime:
             position=torch.arange(spec.num_tokens),
         )
         self.cache = prepare(self.model, support_states, support_actions, self.layout)
-        self.serving = ServingModel.build(self.model, self.cache, sigma_dtype or default_sigma_dtype())
+        self.serving = ServingModel.build(self.model, self.cache, dtype or default_serving_dtype())
 
     def new_policy(self) -> "Policy":
         return Policy(self)

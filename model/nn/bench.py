@@ -6,7 +6,7 @@ sizes, in fp32 and under bf16 autocast, and the per-step latency of ``StepPolicy
 ``python -m metacontroller.model.nn.bench --serving`` prints, for the CPU-sized model at J=5 (reacher_four's
 layout) and J=16 with 2,500 demo keys per joint, single-threaded, the wall-clock p50/p99 and the CPU time
 (``time.thread_time``) p50/p99 of one control step for ``StepPolicy`` (the exact reference path) and for
-``FastStepPolicy`` with fp32 and bf16 sigma. The variants run interleaved step by step, so background load
+``FastStepPolicy`` in fp32 and in bf16. The variants run interleaved step by step, so background load
 on the machine hits all of them alike; wall time includes waiting for a core, CPU time does not.
 
 ``python -m metacontroller.model.nn.bench --train-precision`` trains the CPU-sized model for 50 steps on
@@ -148,7 +148,7 @@ def serving_latency(config: ModelConfig, J: int, support_keys: int = 2500,
     policies: dict[str, StepPolicy | FastStepPolicy] = {
         "StepPolicy (reference)": StepPolicy(model, cache),
         "FastStepPolicy fp32": FastStepPolicy(ServingModel.build(model, cache)),
-        "FastStepPolicy bf16 sigma": FastStepPolicy(ServingModel.build(model, cache, torch.bfloat16)),
+        "FastStepPolicy bf16": FastStepPolicy(ServingModel.build(model, cache, torch.bfloat16)),
     }
     wall: dict[str, list[float]] = {name: [] for name in policies}
     cpu: dict[str, list[float]] = {name: [] for name in policies}

@@ -9,17 +9,20 @@ embed and f_s for the new step only, f_m over the window, sigma, and h (whose la
 position only: the step returns that position's action). ``step_many`` steps K sessions of one adapter in
 one pass, so sigma streams the demo keys and values once for all of them.
 
-``sigma_dtype=torch.bfloat16`` stores sigma's keys and values in bf16 and runs its attention in bf16 (AMX on
-this project's CPUs): sigma over all demo keys is most of a step, and bf16 halves the bytes it streams.
+``dtype=torch.bfloat16`` stores every folded weight and sigma's keys and values in bf16 and runs the whole
+step in bf16 (AMX on this project's CPUs): about as fast as fp32 for one session, ~1.5x faster for 8-16
+sessions stepped together (``python -m metacontroller.model.nn.bench --serving``); actions come back in fp32.
 Run single-threaded (see ``metacontroller.model.policy``): at B=1 a second OpenMP thread only adds
 barrier waits, and under CPU contention those waits dominate.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -131,9 +134,9 @@ class ServingModel:
     sigma_q: Pair
     """(D, D), (D,): 1/sqrt(hs) folded in."""
     keys: torch.Tensor
-    """(J*H, N, hs): valid demo keys, contiguous as SDPA's fused kernel wants them; in ``sigma_dtype``."""
+    """(J*H, N, hs): valid demo keys, contiguous as SDPA's fused kernel wants them."""
     values: torch.Tensor
-    """(J*H, N, hs); in ``sigma_dtype``."""
+    """(J*H, N, hs)."""
     sigma_out: Pair
     h: tuple[DenseBlock, ...]
     h_norm: Pair
@@ -143,8 +146,8 @@ class ServingModel:
     @classmethod
     @torch.no_grad()
     def build(cls, model: MetaController, cache: DemoCache,
-              sigma_dtype: torch.dtype = torch.float32) -> ServingModel:
-        """Fold a CPU ``model`` and its demo ``cache`` (from ``prepare``) into dense tensors."""
+              dtype: torch.dtype = torch.float32) -> ServingModel:
+        """Fold a CPU ``model`` and its demo ``cache`` (from ``prepare``) into dense tensors of ``dtype``."""
         if next(model.parameters()).device.type != "cpu":
             raise ValueError("ServingModel is the CPU serving path; build it from a CPU model")
         config = model.config
@@ -169,20 +172,31 @@ class ServingModel:
         valid = cache.key_mask.reshape(-1)
         keys = cache.keys[0][:, valid]  # (J*H, N, hs)
         values = cache.values[0][:, valid]  # (J*H, N, hs)
-        return cls(
+        return _cast(cls(
             heads=H, history=T, embed_weight=weight.contiguous(), embed_bias=bias.unsqueeze(1).contiguous(),
             structure_mask=None if bool(mask.all()) else mask,
             f_s=f_s, f_s_norm=f_s_norm, time_embedding=model.time_embedding_m.detach().contiguous(),
             f_m=f_m, f_m_norm=f_m_norm,
             sigma_q=_linear(model.sigma.q, None, torch.full((D,), 1.0 / math.sqrt(D // H))),
-            keys=keys.contiguous().to(sigma_dtype),
-            values=values.contiguous().to(sigma_dtype),
+            keys=keys.contiguous(), values=values.contiguous(),
             sigma_out=_linear(model.sigma.out, None), h=h, h_norm=h_norm, head=_linear(model.head, None),
-        )
+        ), dtype)
 
     @property
-    def sigma_dtype(self) -> torch.dtype:
-        return self.values.dtype
+    def dtype(self) -> torch.dtype:
+        return self.embed_weight.dtype
+
+
+def _cast(value: Any, dtype: torch.dtype) -> Any:
+    """``value`` with every floating tensor inside (dataclasses, tuples) converted to ``dtype``."""
+    if isinstance(value, torch.Tensor):
+        return value.to(dtype) if value.is_floating_point() else value
+    if isinstance(value, tuple):
+        return tuple(_cast(v, dtype) for v in value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return dataclasses.replace(value, **{f.name: _cast(getattr(value, f.name), dtype)
+                                             for f in dataclasses.fields(value)})  # fmt: skip
+    return value
 
 
 class FastStepPolicy:
@@ -195,7 +209,7 @@ class FastStepPolicy:
     def __init__(self, serving: ServingModel) -> None:
         self.serving = serving
         J, _, D = serving.embed_weight.shape
-        self.buffer = torch.zeros(J, 2 * serving.history, D)
+        self.buffer = torch.zeros(J, 2 * serving.history, D, dtype=serving.dtype)
         self.length = 0
         self.next = 0
 
@@ -221,7 +235,7 @@ class FastStepPolicy:
 
 @torch.inference_mode()
 def step_many(policies: Sequence[FastStepPolicy], states: torch.Tensor) -> torch.Tensor:
-    """One control step of K sessions of the same ``ServingModel`` at once: states (K, J, 3) -> (K, J).
+    """One control step of K sessions of the same ``ServingModel`` at once: states (K, J, 3) -> fp32 (K, J).
 
     Each row equals that policy's own ``step``. sigma's keys and values are streamed once for all K (it
     is memory-bound), and every other op runs once instead of K times. Windows of different lengths
@@ -234,6 +248,7 @@ def step_many(policies: Sequence[FastStepPolicy], states: torch.Tensor) -> torch
     H = s.heads
     J, _, D = s.embed_weight.shape
     K = len(policies)
+    states = states.to(s.dtype)
     x = torch.baddbmm(s.embed_bias, states.transpose(0, 1), s.embed_weight)  # (J, K, D)
     x = x.transpose(0, 1)  # (K, J, D)
     for block in s.f_s:
@@ -244,7 +259,7 @@ def step_many(policies: Sequence[FastStepPolicy], states: torch.Tensor) -> torch
     L = max(lengths)
     ragged = min(lengths) != L
     if ragged:  # right-padded to L
-        window = torch.zeros(K, J, L, D)
+        window = torch.zeros(K, J, L, D, dtype=s.dtype)
         for k, w in enumerate(windows):
             window[k, :, :w.shape[1]] = w
     else:
@@ -260,7 +275,7 @@ def step_many(policies: Sequence[FastStepPolicy], states: torch.Tensor) -> torch
     # K*L=160, N=2500 (equal at K=1). Its fast path wants contiguous 4-d inputs: a transposed view or 3-d
     # tensors ran 3-6x slower.
     keys, values = s.keys.unsqueeze(0), s.values.unsqueeze(0)
-    y = F.scaled_dot_product_attention(q.to(s.sigma_dtype), keys, values, scale=1.0).float()
+    y = F.scaled_dot_product_attention(q, keys, values, scale=1.0)
     y = y.view(J, H, K, L, hs).permute(2, 0, 3, 1, 4).reshape(K * J, L, D)
     x = F.linear(y, *s.sigma_out)  # v_hat (K*J, L, D)
     *first, final = s.h
@@ -269,4 +284,4 @@ def step_many(policies: Sequence[FastStepPolicy], states: torch.Tensor) -> torch
     last = torch.tensor(lengths).repeat_interleave(J) - 1 if ragged else None
     x = final(x, H, causal=True, last_only=True, last=last)  # (K*J, 1, D)
     y = F.layer_norm(x.view(K * J, D), (D,), *s.h_norm)
-    return torch.tanh(F.linear(y, *s.head)).view(K, J)
+    return torch.tanh(F.linear(y, *s.head)).view(K, J).float()

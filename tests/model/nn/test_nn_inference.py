@@ -120,7 +120,7 @@ def test_invalid_demo_steps_are_dropped(config: ModelConfig, model: MetaControll
         torch.testing.assert_close(fast.step(state), reference.step(state), rtol=0, atol=1e-5)
 
 
-def test_bf16_sigma_stays_close(perturb) -> None:
+def test_bf16_serving_stays_close(perturb) -> None:
     # CPU-sized model (hidden 128, 4 heads) with 300 demo keys per joint: sigma's reduction is long.
     config = ModelConfig.small(n_embodiment_slots=2, n_task_slots=2)
     model = perturbed_model(config, perturb, config.blocks)
@@ -132,7 +132,7 @@ def test_bf16_sigma_stays_close(perturb) -> None:
                     torch.rand(1, 30, config.history, J, generator=gen) * 2 - 1, layout)
     fp32 = FastStepPolicy(ServingModel.build(model, cache))
     bf16 = FastStepPolicy(ServingModel.build(model, cache, torch.bfloat16))
-    assert bf16.serving.keys.dtype == torch.bfloat16
+    assert bf16.serving.keys.dtype == bf16.serving.f_m[0].qkv[0].dtype == torch.bfloat16
     deviation = 0.0
     for state in torch.randn(config.history + 2, J, 3, generator=gen):
         a, b = fp32.step(state), bf16.step(state)
