@@ -2,11 +2,13 @@
 
 A step reads all of the adapter's demo keys and values (sigma) and runs a few hundred small ops; stepping
 K sessions together reads them once and runs each op once (`step_many`), ~1.7x less CPU per session step
-at K=16. Each adapter gets one `StepBatcher` with one worker thread, started on the first step and ended
-after `IDLE_SECONDS` without one, so an evicted or deleted adapter leaves no thread behind.
+at K=16. Each adapter gets one `StepBatcher` with `workers` worker threads (one per core that serving
+may use), started as steps arrive and ended after `IDLE_SECONDS` without one, so an evicted or deleted
+adapter leaves no thread behind. With two workers, 16 sessions run as two batches of 8 on two cores.
 
-Collecting: the worker takes the first waiting step, then waits up to `window` seconds for the rest of the
-adapter's active sessions (those that stepped in the last `ACTIVE_SECONDS`) and steps whatever has come.
+Collecting: a worker takes the first waiting step, then waits up to `window` seconds for its share of the
+adapter's active sessions (those that stepped in the last `ACTIVE_SECONDS`, divided among the workers) and
+steps whatever has come.
 Steps that arrive while a batch runs form the next batch, so under load batches grow without waiting.
 Callers validate and tokenize their frame before submitting (a bad frame fails only its own call) and
 hold their session's lock until their result is back, so a session is never in two batches at once.
@@ -43,19 +45,22 @@ class _Request:
 
 
 class StepBatcher:
-    """Steps the sessions of one adapter together on one worker thread; `step` blocks until done."""
+    """Steps the sessions of one adapter together on `workers` threads; `step` blocks until done."""
 
     def __init__(self, step_fn: StepFn, window_seconds: float, max_batch: int, name: str = "",
-                 on_batch: OnBatch | None = None) -> None:
+                 on_batch: OnBatch | None = None, workers: int = 1) -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be at least 1, got {workers}")
         self.step_fn = step_fn
         self.on_batch = on_batch
         self.window = window_seconds
         self.max_batch = max_batch
         self.name = name
+        self.workers = workers
         self._pending: list[_Request] = []
         self._last_step: dict[Any, float] = {}  # policy -> when it last submitted
         self._cond = threading.Condition()
-        self._worker: threading.Thread | None = None
+        self._running = 0  # worker threads alive
 
     def step(self, policy: Any, state: torch.Tensor) -> torch.Tensor:
         """`policy`'s step on `state` (J, 3) -> its per-token actions (J,), batched with concurrent steps."""
@@ -63,9 +68,10 @@ class StepBatcher:
         with self._cond:
             self._pending.append(request)
             self._last_step[policy] = time.monotonic()
-            if self._worker is None:
-                self._worker = threading.Thread(target=self._run, name=f"steps-{self.name}", daemon=True)
-                self._worker.start()
+            if self._running < self.workers:
+                self._running += 1
+                worker = threading.Thread(target=self._run, name=f"steps-{self.name}", daemon=True)
+                worker.start()
             self._cond.notify()
         request.done.wait()  # the worker always sets it, also when the step fails
         if request.error is not None:
@@ -79,25 +85,30 @@ class StepBatcher:
             self._last_step.pop(policy, None)
 
     def _expected(self, now: float) -> int:
-        """Sessions to wait for: those that stepped in the last ACTIVE_SECONDS (older ones are dropped)."""
+        """Sessions one worker waits for: its share of those that stepped in the last ACTIVE_SECONDS
+        (older ones are dropped)."""
         for policy in [p for p, t in self._last_step.items() if t < now - ACTIVE_SECONDS]:
             del self._last_step[policy]
-        return min(max(len(self._last_step), 1), self.max_batch)
+        share = -(-len(self._last_step) // self._running)  # ceil
+        return min(max(share, 1), self.max_batch)
 
     def _take(self) -> list[_Request] | None:
         """The next batch, or None when idle for IDLE_SECONDS (the worker then ends)."""
         with self._cond:
+            idle_until = time.monotonic() + IDLE_SECONDS
+            while not self._pending and (left := idle_until - time.monotonic()) > 0:
+                self._cond.wait(left)  # another worker may take what woke this one: wait on
             if not self._pending:
-                self._cond.wait(IDLE_SECONDS)
-            if not self._pending:
-                self._worker = None  # under the lock: a step submitted from now on starts a new worker
+                self._running -= 1  # under the lock: a step submitted from now on starts a new worker
                 return None
             now = time.monotonic()
             expected, deadline = self._expected(now), now + self.window
             while len(self._pending) < expected and (left := deadline - time.monotonic()) > 0:
                 self._cond.wait(left)
-            batch = self._pending[:self.max_batch]
-            del self._pending[:self.max_batch]
+            # Under load more than the share may be waiting: split what is there among the workers.
+            take = min(self.max_batch, max(expected, -(-len(self._pending) // self._running)))
+            batch = self._pending[:take]
+            del self._pending[:take]
             return batch
 
     def _run(self) -> None:

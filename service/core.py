@@ -268,7 +268,7 @@ class Core:
         s = self.settings
         batcher = (
             StepBatcher(step_together, s.batch_window_ms / 1e3, s.max_batch_sessions, record.id,
-                        self._observe_batch)
+                        self._observe_batch, workers=s.batch_workers)
             if s.batching
             else None
         )

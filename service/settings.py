@@ -82,6 +82,9 @@ class Settings(BaseSettings):
     """How long a batch waits for the adapter's other active sessions after its first step arrived."""
     max_batch_sessions: int = Field(32, gt=0)
     """Most sessions in one batched step."""
+    batch_workers: int = Field(1, gt=0)
+    """Worker threads per adapter stepping batches (at most the cores serving may use): 2 on a 2-core host
+    splits 16 sessions into two batches of 8 stepped in parallel."""
     grpc_workers: int = Field(0, ge=0)
     """gRPC handler threads (0: `max_concurrent_requests`). A stream holds its thread for its whole life, so
     fewer threads than admitted calls would leave admitted calls waiting."""

@@ -1,6 +1,7 @@
 """Micro-batched stepping: many concurrent gRPC sessions of one adapter, compared with unbatched steps."""
 
 import threading
+import time
 
 import grpc
 import numpy as np
@@ -147,16 +148,23 @@ def test_a_failed_batch_fails_its_callers_and_the_worker_goes_on(monkeypatch):
     with pytest.raises(ValueError, match="bad batch"):
         batcher.step("a", -torch.ones(2, 3))
     torch.testing.assert_close(batcher.step("a", torch.ones(2, 3)), torch.full((2,), 2.0))
-    worker = batcher._worker
-    assert worker is not None
-    worker.join(timeout=5)  # idle: the worker ends, and the next step starts another
-    assert not worker.is_alive() and batcher._worker is None
+    deadline = time.monotonic() + 5
+    while batcher._running and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert batcher._running == 0  # idle: the worker ended, and the next step starts another
     torch.testing.assert_close(batcher.step("b", torch.ones(2, 3)), torch.full((2,), 2.0))
     assert calls == [1, 1, 1]
 
 
-def test_concurrent_steps_share_batches_in_order():
-    batcher = StepBatcher(lambda policies, states: states[:, :, 0] + 0, window_seconds=0.05, max_batch=8)
+@pytest.mark.parametrize("workers", [1, 2])
+def test_concurrent_steps_share_batches_in_order(workers):
+    threads_used: set[int] = set()
+
+    def step_fn(policies, states):
+        threads_used.add(threading.get_ident())
+        return states[:, :, 0] + 0
+
+    batcher = StepBatcher(step_fn, window_seconds=0.05, max_batch=8, workers=workers)
     sizes: list[int] = []
     batcher.on_batch = lambda size, cpu: sizes.append(size)
     results: dict[int, list[float]] = {}
@@ -173,3 +181,4 @@ def test_concurrent_steps_share_batches_in_order():
         thread.join(timeout=30)
     assert results == {k: [100.0 * k + i for i in range(20)] for k in range(8)}
     assert max(sizes) > 1 and sum(sizes) == 160
+    assert len(threads_used) == workers
