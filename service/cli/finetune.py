@@ -31,6 +31,7 @@ def run(args: Args) -> int:
 
     from metacontroller.model.eval.fewshot import finetune_on_task
     from metacontroller.model.train.finetune import FinetuneConfig
+    from metacontroller.model.train.plots import plot_selection_curve
     from metacontroller.model.weights import load_backbone
 
     if args.threads:
@@ -47,5 +48,12 @@ def run(args: Args) -> int:
     output.parent.mkdir(parents=True, exist_ok=True)
     adapter.save(output)
     metrics = {k: v for k, v in adapter.metadata["metrics"].items() if k != "curve"}
+    curve = adapter.metadata["metrics"].get("curve")
+    if curve:
+        try:
+            metrics["curve_plot"] = str(plot_selection_curve(
+                curve, output.with_suffix(".curve.png"), f"{args.task}, {args.shots}-shot"))
+        except ImportError as e:  # the plot extra is optional
+            print(f"no learning-curve plot: {e}", file=sys.stderr)
     print(json.dumps({"adapter": str(output), **metrics}))
     return 0

@@ -4,6 +4,7 @@ Multi-process: `torchrun --nproc-per-node N $(which metacontroller) train ...` (
 """
 
 import logging
+import os
 
 from metacontroller.model.train.meta import TrainConfig
 
@@ -12,6 +13,7 @@ Args = TrainConfig
 
 def run(args: TrainConfig) -> int:
     from metacontroller.model.train.meta import MetaDataset, train
+    from metacontroller.model.train.plots import plot_loss
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
     if args.write_tokens:
@@ -22,4 +24,9 @@ def run(args: TrainConfig) -> int:
         return 0
     backbone = train(args)
     print(f"backbone {backbone.hash}: {len(backbone.tasks)} tasks, {len(backbone.embodiments)} embodiments")
+    if int(os.environ.get("RANK", "0")) == 0:
+        try:
+            print(f"loss curve: {plot_loss(args.run_dir / 'metrics.csv', args.run_dir / 'loss.png')}")
+        except ImportError as e:  # the plot extra is optional (e.g. on a bare GPU image)
+            print(f"no loss curve: {e}")
     return 0
