@@ -2,7 +2,8 @@
 
 Each task has a base planner (horizon and samples sized to its dynamics, measured on one core); an expert
 kind picks the update rule, and the stage scales the sampling budget, giving the spread of expert quality
-the meta-training data needs (adjacent stages = similar quality). Held-out tasks' demonstrations always
+the meta-training data needs (adjacent stages = similar quality). The learned kind `sac` instead takes the
+actor snapshot at that fraction of its training (see `policies`). Held-out tasks' demonstrations always
 use the top stage.
 """
 
@@ -12,10 +13,12 @@ from typing import Literal
 from metacontroller.model.experts.planner import PlannerConfig
 from metacontroller.model.suite import TASKS
 
-ExpertKind = Literal["mppi", "cem"]
-KINDS: tuple[ExpertKind, ...] = ("mppi", "cem")
+ExpertKind = Literal["mppi", "cem", "sac"]
+KINDS: tuple[ExpertKind, ...] = ("mppi", "cem", "sac")
+PLANNERS: tuple[ExpertKind, ...] = ("mppi", "cem")
+"""The kinds that plan with the simulator (`sac` is a trained policy)."""
 STAGE_BUDGETS = (0.25, 0.5, 1.0)
-"""Sampling budget of each stage, relative to the task's base planner."""
+"""Sampling budget of each stage relative to the task's base planner (sac: fraction of training steps)."""
 TOP_STAGE = len(STAGE_BUDGETS) - 1
 STAGE_BLOCK = 10
 """Consecutive trajectory ids per stage for training tasks: ids 0-9 stage 0, 10-19 stage 1, then top."""
@@ -56,8 +59,8 @@ def base_config(task: str) -> PlannerConfig:
 
 def planner_config(task: str, kind: ExpertKind, stage: int) -> PlannerConfig:
     """The planner of expert `kind` at quality `stage` on `task`."""
-    if kind not in KINDS:
-        raise ValueError(f"unknown expert kind {kind!r}; one of {KINDS}")
+    if kind not in PLANNERS:
+        raise ValueError(f"expert kind {kind!r} is no planner; planners: {PLANNERS}")
     if not 0 <= stage <= TOP_STAGE:
         raise ValueError(f"stage {stage} outside 0..{TOP_STAGE}")
     config = base_config(task)

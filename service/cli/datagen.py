@@ -18,8 +18,9 @@ class Args:
     """Task to generate (see `metacontroller suite list`)."""
     all: bool = False
     """Every task: cheap held-out demos, cheap training tasks, heavy held-out, then heavy training."""
-    expert: Literal["mppi", "cem"] | None = None
-    """Expert kind: MPPI or CEM sampling-based MPC on the true simulator (default: the task's best)."""
+    expert: Literal["mppi", "cem", "sac"] | None = None
+    """Expert kind: MPPI or CEM sampling-based MPC on the true simulator, or the task's committed SAC policy
+    (`model/experts/policies/`) (default: the task's best)."""
     episodes: int | None = None
     """Trajectories per task (default: 15 for held-out tasks, 30 for training tasks)."""
     workers: int = 2

@@ -1,0 +1,50 @@
+"""SAC expert at a toy budget: trains, resumes from its checkpoint, exports, generates a valid trajectory."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from metacontroller.model.data.validate import validate
+from metacontroller.model.experts import policies
+from metacontroller.model.experts.episode import expert_episode
+from metacontroller.model.experts.sac import SacConfig, kept_qpos, train
+from metacontroller.model.suite import EPISODE_STEPS, TaskEnv, embodiment_spec
+
+TASK = "pendulum-spin"
+TINY = SacConfig(hidden=16, batch=8, buffer=2000, random_steps=EPISODE_STEPS - 20,
+                 eval_every=EPISODE_STEPS // 2, eval_episodes=1, checkpoint_minutes=0.0)  # fmt: skip
+
+
+def test_hopper_policy_does_not_see_its_root_x() -> None:
+    assert kept_qpos("hopper").tolist() == [1, 2, 3, 4, 5, 6]
+
+
+def test_sac_trains_resumes_exports_and_generates(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    run = tmp_path / "run"
+    assert train(TASK, run, TINY, hours=1, max_steps=EPISODE_STEPS) == EPISODE_STEPS  # 20 updates
+    assert (run / "checkpoint.pt").exists()
+    assert train(TASK, run, TINY, hours=1, max_steps=2 * EPISODE_STEPS) == 2 * EPISODE_STEPS  # resumed
+    progress = [json.loads(line) for line in (run / "progress.jsonl").read_text().splitlines()]
+    assert [p["step"] for p in progress] == [250, 500, 750, 1000]
+    assert all(np.isfinite(p["losses/critic"]) for p in progress[1:])
+
+    path = policies.export(TASK, run, tmp_path / "policies")
+    assert path.stat().st_size < 100_000
+    monkeypatch.setattr(policies, "POLICY_DIR", tmp_path / "policies")
+    env = TaskEnv(TASK)
+    env.reset(seed=3)
+    expert = policies.SacExpert(env, stage=0)
+    low, high = env.action_bounds()
+    assert np.all((low <= expert.act(env)) & (expert.act(env) <= high))
+
+    trajectory = expert_episode(TASK, index=0, kind="sac", steps=5)
+    validate(trajectory, embodiment_spec("pendulum"), TASK)
+    assert trajectory.meta.expert == "sac" and trajectory.meta.planner["policy"] == path.name
+
+
+def test_a_checkpoint_of_another_config_is_refused(tmp_path: Path) -> None:
+    train(TASK, tmp_path, TINY, hours=1, max_steps=1)
+    with pytest.raises(ValueError, match="trained with"):
+        train(TASK, tmp_path, SacConfig(hidden=8), hours=1, max_steps=1)
