@@ -1,17 +1,15 @@
 """Soft actor-critic (Haarnoja et al., 2018) on a suite task's state: the learned expert kind `sac`.
 
-The planner is weak where a good behaviour needs a long look-ahead (hopper hop); an off-policy learner
-trained for hours on one core reaches it. Observation = the task's `qpos` without translation-invariant
-root coordinates, `qvel` and `extras` (what dm_control's own hopper observation holds). One torch thread;
-the run folder holds a resumable checkpoint (networks, optimizers, replay buffer, counters; rewritten
-atomically every few minutes), `progress.jsonl` (one JSON line per evaluation) and the deterministic actor
-of every evaluation in `snapshots/`. `metacontroller.model.experts.policies` exports three of them (the
-stages) as the compact file datagen uses.
+The planner is weak where a good behaviour needs a long look-ahead (hopper hop: ~130); an off-policy
+learner trained for hours on one core is the other way there. Observation = the task's `qpos` without
+translation-invariant root coordinates, `qvel` and `extras` (what dm_control's own hopper observation
+holds). One torch thread; the run folder holds a resumable checkpoint (networks, optimizers, replay buffer,
+counters; rewritten atomically every few minutes), `progress.jsonl` (one JSON line per evaluation) and the
+deterministic actor of every evaluation in `snapshots/`. `metacontroller.model.experts.policies` exports
+three of them (the stages) as the compact file datagen uses.
 
-Train (resumable: rerun the same command to continue), then export the stage actors for datagen:
-    python -m metacontroller.model.experts.sac --task hopper-hop --run-dir runs/sac/hopper-hop --hours 3
-    python -m metacontroller.model.experts.sac --task hopper-hop --run-dir runs/sac/hopper-hop --hours 0 \
-        --export
+Train (resumable: rerun the same command to continue); `--export` then writes the stage actors for datagen:
+    python -m metacontroller.model.experts.sac --task hopper-hop --run-dir runs/sac/hop --hours 3 --export
 """
 
 import json
