@@ -41,12 +41,6 @@ _BY_EMBODIMENT = {
 }
 _BY_TASK = {
     "cartpole-swingup": PlannerConfig(samples=128, horizon=50, knots=5),
-    # A hopper that lands kneeling or sitting stays there with the hopper base config (0 on 5 of the first
-    # 14 seeds); wide noise, uniform samples and a 1.2 s look-ahead find the way up: seed 13 0 -> 818, seed 0
-    # 927 (52 CPU s each, with the 2x coarser timestep).
-    "hopper-stand": PlannerConfig(
-        samples=128, horizon=60, knots=6, noise=0.6, uniform_fraction=0.2, coarsen=2
-    ),
     "pendulum-spin": PlannerConfig(samples=32, horizon=25),
 }
 
