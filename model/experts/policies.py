@@ -36,7 +36,7 @@ def _stage_snapshots(run_dir: Path) -> list[dict[str, Any]]:
     lines = [json.loads(s) for s in (run_dir / "progress.jsonl").read_text().splitlines() if s.strip()]
     if not lines:
         raise ValueError(f"{run_dir} has no evaluated snapshot yet")
-    top = max(lines, key=lambda line: line["eval_return"])
+    top = max(lines, key=lambda line: (line["eval_return"], line["step"]))  # a tie: the longer-trained
     return [min(lines, key=lambda line: abs(line["step"] - budget * top["step"])) for budget in STAGE_BUDGETS]
 
 
