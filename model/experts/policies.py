@@ -3,8 +3,9 @@
 The file holds the deterministic actor of each quality stage as float16 tensors `stage<k>.<parameter>`
 (stage k = the training snapshot nearest `STAGE_BUDGETS[k]` times the steps of the best-evaluated one,
 which is the top stage), and JSON metadata: `format` ("sac-actor"), `task`, `obs_dim`, `act_dim`,
-`hidden`, `keep` (the qpos indices observed) and `stages` (per stage: training step, frames, evaluation
-return). Loading needs only this module and torch, not the training code's checkpoint.
+`hidden`, `keep` (the qpos indices observed), `stages` (per stage: training step, frames, evaluation
+return) and `training` (the run's `SacConfig`). Loading needs only this module and torch, not the
+training code's checkpoint.
 
 Written by `python -m metacontroller.model.experts.sac ... --export` (see that module).
 """
@@ -53,7 +54,8 @@ def export(task: str, run_dir: Path, root: Path | None = None) -> Path:
     keep = kept_qpos(env.info.embodiment)
     meta = dict(format=FORMAT, task=task, obs_dim=len(keep) + env.spec.nv + env.spec.extras_dim,
                 act_dim=env.spec.nu, hidden=hidden, keep=keep.tolist(),
-                stages=[{k: s[k] for k in ("step", "frames", "eval_return")} for s in stages])
+                stages=[{k: s[k] for k in ("step", "frames", "eval_return")} for s in stages],
+                training=json.loads((run_dir / "config.json").read_text()))
     path = policy_path(task, root)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomically(path, lambda tmp: save_file(tensors, tmp, metadata={"meta": json.dumps(meta)}))

@@ -17,6 +17,7 @@ import logging
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -26,13 +27,22 @@ import tyro
 from torch import nn
 from torch.nn import functional as F
 
-from metacontroller.model.suite import TaskEnv, embodiment_spec
+from metacontroller.model.suite import TaskEnv, embodiment_spec, hopper
 from metacontroller.model.suite.environment import Observation
 
 log = logging.getLogger(__name__)
 EVAL_SEEDS = tuple(range(300000, 300010))
 """Initial states that pick the snapshots: disjoint from demos (0-14), evaluation and selection seeds."""
 LOG_STD_RANGE = (-5.0, 2.0)
+
+
+def _hopper_rise(env: TaskEnv) -> float:
+    """Torso-over-foot height as a fraction of the standing height, in [0, 1]."""
+    return float(np.clip(env.physics.height(), 0.0, hopper.STAND_HEIGHT)) / hopper.STAND_HEIGHT
+
+
+POTENTIALS: dict[str, Callable[[TaskEnv], float]] = {"hopper": _hopper_rise}
+"""Embodiment -> shaping potential phi (see `SacConfig.shaping`)."""
 
 
 @dataclass(frozen=True)
@@ -63,6 +73,10 @@ class SacConfig:
     """Episodes per evaluation (initial states `EVAL_SEEDS`)."""
     checkpoint_minutes: float = 5.0
     """Wall minutes between resumable checkpoints."""
+    shaping: float = 0.0
+    """Weight w of potential-based shaping (Ng et al., 1999) with the embodiment's `POTENTIALS` phi, in
+    training only: r + w * (gamma * phi(s') - phi(s)) keeps the optimal policy but pays for rising at once
+    (a lying hopper earns nothing until it stands). Evaluations report the true reward."""
     seed: int = 0
 
 
@@ -307,13 +321,17 @@ def train(task: str, run_dir: Path, config: SacConfig = SacConfig(), hours: floa
         torch.set_rng_state(state["torch_rng"])
         env._random.set_state(state["env_rng"])
         step, cpu_done, wall_done = state["step"], state["cpu_seconds"], state["wall_seconds"]
+    (run_dir / "config.json").write_text(json.dumps(dict(task=task, **asdict(config)), indent=1))
+    if config.shaping and env.info.embodiment not in POTENTIALS:
+        raise ValueError(f"shaping={config.shaping}: no potential for {env.info.embodiment} in POTENTIALS")
+    potential = POTENTIALS[env.info.embodiment] if config.shaping else (lambda env: 0.0)
     stop = time.perf_counter() + hours * 3600
     wall0, cpu0 = time.perf_counter() - wall_done, time.process_time() - cpu_done
     last_checkpoint, updates, update_time = time.perf_counter(), 0, 0.0
     metrics: dict[str, float] = {}
     while time.perf_counter() < stop and (max_steps is None or step < max_steps):
         obs, episode_return, nstep = env.reset(), 0.0, _NStep(config.n_step, config.gamma)
-        x = observation_vector(obs, keep)
+        x, phi = observation_vector(obs, keep), potential(env)
         while not env.done:
             if step < config.random_steps:
                 a = rng.uniform(-1, 1, act_dim).astype(np.float32)
@@ -321,8 +339,10 @@ def train(task: str, run_dir: Path, config: SacConfig = SacConfig(), hours: floa
                 with torch.no_grad():
                     a = agent.actor.sample(torch.from_numpy(x)[None])[0][0].numpy()
             obs, reward = env.step(to_control(a, low, high))
-            next_x = observation_vector(obs, keep)
-            nstep.push(replay, x, a, reward, next_x)
+            next_x, next_phi = observation_vector(obs, keep), potential(env)
+            shaped = reward + config.shaping * (config.gamma * next_phi - phi)
+            nstep.push(replay, x, a, shaped, next_x)
+            phi = next_phi
             x, episode_return, step = next_x, episode_return + reward, step + 1
             if step >= config.random_steps and step % config.update_every == 0:
                 t = time.perf_counter()

@@ -9,7 +9,7 @@ import pytest
 from metacontroller.model.data.validate import validate
 from metacontroller.model.experts import policies
 from metacontroller.model.experts.episode import expert_episode
-from metacontroller.model.experts.sac import SacConfig, kept_qpos, train
+from metacontroller.model.experts.sac import POTENTIALS, SacConfig, kept_qpos, train
 from metacontroller.model.suite import EPISODE_STEPS, TaskEnv, embodiment_spec
 
 TASK = "pendulum-spin"
@@ -48,3 +48,13 @@ def test_a_checkpoint_of_another_config_is_refused(tmp_path: Path) -> None:
     train(TASK, tmp_path, TINY, hours=1, max_steps=1)
     with pytest.raises(ValueError, match="trained with"):
         train(TASK, tmp_path, SacConfig(hidden=8), hours=1, max_steps=1)
+
+
+def test_shaping_potential_is_the_hopper_rise_and_needs_one(tmp_path: Path) -> None:
+    env = TaskEnv("hopper-hop")
+    env.reset(seed=14)  # starts upright, torso-over-foot 0.95 m
+    assert POTENTIALS["hopper"](env) == 1.0
+    env.reset(seed=4)  # starts upside down
+    assert POTENTIALS["hopper"](env) == 0.0
+    with pytest.raises(ValueError, match="no potential for pendulum"):
+        train(TASK, tmp_path, SacConfig(shaping=1.0), hours=0)
