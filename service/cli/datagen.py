@@ -17,7 +17,8 @@ class Args:
     task: str | None = None
     """Task to generate (see `metacontroller suite list`)."""
     all: bool = False
-    """Every task: cheap held-out demos, cheap training tasks, heavy held-out, then heavy training."""
+    """Every task: cheap held-out demos, cheap training tasks, heavy held-out, then heavy training (the
+    walker's before the cheetah's)."""
     expert: Literal["mppi", "cem", "sac"] | None = None
     """Expert kind: MPPI or CEM sampling-based MPC on the true simulator, or the task's committed SAC policy
     (`model/experts/policies/`) (default: the task's best)."""
@@ -40,7 +41,11 @@ def _order(tasks: list[str]) -> list[str]:
         info = TASKS[name]
         return (0 if info.embodiment in LIGHT else 2) + (0 if info.split == "test" else 1)
 
-    return sorted(tasks, key=lambda name: (tier(name), name in WEAK, name))
+    # Within a tier, robots that also have held-out tasks (walker) first: few-shot transfer to their
+    # held-out task leans on their training tasks.
+    held_out = {info.embodiment for info in TASKS.values() if info.split == "test"}
+    return sorted(tasks, key=lambda name: (tier(name), TASKS[name].embodiment not in held_out,
+                                           name in WEAK, name))
 
 
 def _generate(job: tuple[str, int, str, int, Path]) -> tuple[str, int, float, float]:

@@ -61,3 +61,13 @@ def test_data_summary_writes_the_score_table(tmp_path):
     assert not rows["ball_in_cup-spin"]["weak"] and rows["ball_in_cup-spin"]["reference_return"] is None
     table = (tmp_path / "SCORES.md").read_text()
     assert "| cartpole-swingup | train | 2 | random | **" in table and "(weak)" in table
+
+
+def test_datagen_order_puts_held_out_robots_training_tasks_first():
+    from metacontroller.model.suite import TASKS
+    from metacontroller.service.cli.datagen import _order
+
+    order = _order(list(TASKS))
+    assert order.index("reacher_four-easy") < order.index("acrobot-swingup") < order.index("wolf-run")
+    assert max(order.index(t) for t in TASKS if t.startswith("walker-") and TASKS[t].split == "train") < min(
+        order.index(t) for t in TASKS if t.startswith("cheetah-"))
