@@ -15,7 +15,6 @@ Train (resumable: rerun the same command to continue); `--export` then writes th
 import json
 import logging
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -27,6 +26,7 @@ import tyro
 from torch import nn
 from torch.nn import functional as F
 
+from metacontroller.model.atomic import write_atomically
 from metacontroller.model.suite import TaskEnv, embodiment_spec, hopper
 from metacontroller.model.suite.environment import Observation
 
@@ -290,9 +290,8 @@ def evaluate(actor: Actor, task: str, seeds: tuple[int, ...] = EVAL_SEEDS) -> li
 
 
 def _save(obj: object, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)  # a crash mid-write leaves the previous checkpoint intact
+    # A crash mid-write leaves the previous checkpoint intact.
+    write_atomically(path, lambda tmp: torch.save(obj, tmp))
 
 
 def train(task: str, run_dir: Path, config: SacConfig = SacConfig(), hours: float = 1.0,
