@@ -3,6 +3,7 @@ states, report on the evaluation states (three disjoint seed sets, see model/dat
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from metacontroller.model.data.format import Trajectory
@@ -10,6 +11,7 @@ from metacontroller.model.data.splits import load_splits
 from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.eval.rollout import Rollouts, rollout
 from metacontroller.model.eval.scores import expert_return, normalize
+from metacontroller.model.nn.adapters import extract_adapter
 from metacontroller.model.policy import AdapterRuntime
 from metacontroller.model.suite import TASKS, embodiment_spec
 from metacontroller.model.train.adapter import Adapter
@@ -37,6 +39,30 @@ def evaluate(backbone: Backbone, adapter: Adapter, task: str, demos: list[Trajec
     spec = embodiment_spec(TASKS[task].embodiment)
     runtime = AdapterRuntime(backbone, adapter, spec, demos)
     return rollout(task, runtime.new_policy(), seeds, action_noise=action_noise, video=video)
+
+
+def seen_task_adapter(
+    backbone: Backbone, task: str, shots: int = 5, root: Path | None = None
+) -> tuple[Adapter, list[Trajectory]]:
+    """A training task's own meta-trained slots as an adapter, with `shots` of its best-stage trajectories
+    as support: evaluating it closed-loop measures what meta-training learned, before any fine-tuning."""
+    embodiment = TASKS[task].embodiment
+    if task not in backbone.tasks or embodiment not in backbone.embodiments:
+        raise KeyError(f"the backbone was not meta-trained on {task} (it knows {sorted(backbone.tasks)})")
+    seen = backbone.embodiments[embodiment]
+    dataset = TaskDataset(task, root)
+    top = max(meta.stage for meta in dataset.metas())
+    ids = tuple(meta.index for meta in dataset.metas() if meta.stage == top)[:shots]
+    metadata = {
+        "backbone_hash": backbone.hash,
+        "embodiment_id": embodiment_spec(embodiment).id,
+        "task": task,
+        "lora_rank": backbone.config.lora_rank,
+        "normalizer": seen.normalizer,
+        "demo_ids": list(ids),
+    }
+    tensors = extract_adapter(backbone.model, seen.slot, backbone.tasks[task])
+    return Adapter(tensors=tensors, metadata=metadata), [dataset[i] for i in ids]
 
 
 def finetune_on_task(

@@ -1,4 +1,7 @@
-"""Evaluate an adapter on its task's 20 evaluation initial states: return and normalized score."""
+"""Evaluate an adapter on its task's 20 evaluation initial states: return and normalized score.
+
+`--seen-task` instead evaluates a training task with the backbone's own meta-trained slots (no
+fine-tuning): how well meta-training learned the tasks it saw, closed-loop."""
 
 import json
 from dataclasses import dataclass
@@ -8,8 +11,11 @@ from typing import Literal
 
 @dataclass(frozen=True)
 class Args:
-    adapter: Path
+    adapter: Path | None = None
     """Adapter file written by `metacontroller finetune`."""
+    seen_task: str | None = None
+    """Instead of --adapter: a training task of the backbone, run with its meta-trained slots and 5 of
+    its best-stage trajectories as support."""
     backbone: str = "shipped"
     """`shipped`, `random` or a backbone directory (must be the adapter's)."""
     seeds: Literal["eval", "selection"] = "eval"
@@ -24,20 +30,29 @@ class Args:
 
 def run(args: Args) -> int:
     from metacontroller.model.data.splits import load_splits
-    from metacontroller.model.eval.fewshot import demonstrations, evaluate, score
+    from metacontroller.model.eval.fewshot import demonstrations, evaluate, score, seen_task_adapter
     from metacontroller.model.train.adapter import Adapter
     from metacontroller.model.weights import load_backbone
 
+    if (args.adapter is None) == (args.seen_task is None):
+        raise SystemExit("give exactly one of --adapter and --seen-task")
     backbone = load_backbone(args.backbone)
-    adapter = Adapter.load(args.adapter, backbone_hash=backbone.hash)
-    task = adapter.metadata["task"]
-    demos = demonstrations(task, tuple(adapter.metadata.get("demo_ids", range(5))))
+    if args.seen_task is not None:
+        try:
+            adapter, demos = seen_task_adapter(backbone, args.seen_task)
+        except KeyError as e:
+            raise SystemExit(str(e.args[0])) from None
+        task = args.seen_task
+    else:
+        adapter = Adapter.load(args.adapter, backbone_hash=backbone.hash)
+        task = adapter.metadata["task"]
+        demos = demonstrations(task, tuple(adapter.metadata.get("demo_ids", range(5))))
     splits = load_splits()
     seeds = splits.eval_seeds if args.seeds == "eval" else splits.selection_seeds
     result = score(task, evaluate(backbone, adapter, task, demos, seeds, args.action_noise, args.video))
     report = {
         "task": task,
-        "adapter": str(args.adapter),
+        "adapter": str(args.adapter) if args.adapter else f"meta-trained slots of {task}",
         "seeds": args.seeds,
         "action_noise": args.action_noise,
         "return_mean": result.returns.mean,

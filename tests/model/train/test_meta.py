@@ -104,3 +104,24 @@ def test_init_matches_slots_by_name_when_the_task_set_grows(tmp_path, datasets):
         elif kinds[name] == "task":
             for task in TASKS[:2]:
                 assert torch.equal(param[grown.tasks[task]], old[name][first.tasks[task]])
+
+
+def test_a_seen_task_runs_closed_loop_on_its_meta_trained_slots(tmp_path, datasets):
+    import torch
+
+    from metacontroller.model.eval.fewshot import evaluate, seen_task_adapter
+    from metacontroller.model.nn.adapters import adaptive_parameters
+
+    backbone = train(tiny(tmp_path, datasets, steps=2))
+    task = "reacher-hard"
+    adapter, demos = seen_task_adapter(backbone, task, shots=2, root=datasets)
+    # The best stage of the tiny dataset is its last trajectory (stage = index there).
+    assert adapter.metadata["demo_ids"] == [2] and [d.meta.index for d in demos] == [2]
+    params = dict(backbone.model.named_parameters())
+    slots = {"embodiment": backbone.embodiments["reacher"].slot, "task": backbone.tasks[task]}
+    for name, kind in adaptive_parameters(backbone.model).items():
+        assert torch.equal(adapter.tensors[f"{kind}.{name}"], params[name][slots[kind]].detach())
+    returns = evaluate(backbone, adapter, task, demos, seeds=[0])
+    assert len(returns.returns) == 1 and np.isfinite(returns.mean)
+    with pytest.raises(KeyError, match="not meta-trained on walker-walk"):
+        seen_task_adapter(backbone, "walker-walk", root=datasets)
