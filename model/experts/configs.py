@@ -45,8 +45,9 @@ _BY_TASK = {
 }
 
 
-DEFAULT_KIND: dict[str, ExpertKind] = {"cheetah": "cem", "walker": "cem", "wolf": "cem"}
-"""Embodiment -> the expert kind that measured best on it (MPPI elsewhere)."""
+DEFAULT_KIND: dict[str, ExpertKind] = {"cheetah": "cem", "hopper": "sac", "walker": "cem", "wolf": "cem"}
+"""Embodiment -> the expert kind that measured best on it (MPPI elsewhere). Hopper: the planner stays
+near 130 on hop and cannot stand up from lying starts; SAC with height shaping gets 180 on hop."""
 
 
 def default_kind(task: str) -> ExpertKind:
