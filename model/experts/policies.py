@@ -4,8 +4,8 @@ The file holds the deterministic actor of each quality stage as float16 tensors 
 (stage k = the training snapshot nearest `STAGE_BUDGETS[k]` times the steps of the best-evaluated one,
 which is the top stage), and JSON metadata: `format` ("sac-actor"), `task`, `obs_dim`, `act_dim`,
 `hidden`, `keep` (the qpos indices observed), `stages` (per stage: training step, frames, evaluation
-return) and `training` (the run's `SacConfig`). Loading needs only this module and torch, not the
-training code's checkpoint.
+return), `training` (the run's `SacConfig`) and `training_cpu_seconds` (the whole run's, at export).
+Loading needs only this module and torch, not the training code's checkpoint.
 
 Written by `python -m metacontroller.model.experts.sac ... --export` (see that module).
 """
@@ -32,11 +32,15 @@ def policy_path(task: str, root: Path | None = None) -> Path:
     return (root or POLICY_DIR) / f"{task}.safetensors"
 
 
-def _stage_snapshots(run_dir: Path) -> list[dict[str, Any]]:
-    """Progress lines of the snapshots chosen as stages 0..TOP_STAGE."""
+def _progress(run_dir: Path) -> list[dict[str, Any]]:
     lines = [json.loads(s) for s in (run_dir / "progress.jsonl").read_text().splitlines() if s.strip()]
     if not lines:
         raise ValueError(f"{run_dir} has no evaluated snapshot yet")
+    return lines
+
+
+def _stage_snapshots(lines: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Progress lines of the snapshots chosen as stages 0..TOP_STAGE."""
     top = max(lines, key=lambda line: (line["eval_return"], line["step"]))  # a tie: the longer-trained
     return [min(lines, key=lambda line: abs(line["step"] - budget * top["step"])) for budget in STAGE_BUDGETS]
 
@@ -44,7 +48,8 @@ def _stage_snapshots(run_dir: Path) -> list[dict[str, Any]]:
 def export(task: str, run_dir: Path, root: Path | None = None) -> Path:
     """Write the stage actors of a SAC run on `task` to `policy_path(task, root)`."""
     tensors: dict[str, torch.Tensor] = {}
-    stages = _stage_snapshots(run_dir)
+    lines = _progress(run_dir)
+    stages = _stage_snapshots(lines)
     hidden = 0
     for k, line in enumerate(stages):
         state = torch.load(run_dir / "snapshots" / f"{line['step']:08d}.pt", weights_only=True)
@@ -55,11 +60,21 @@ def export(task: str, run_dir: Path, root: Path | None = None) -> Path:
     meta = dict(format=FORMAT, task=task, obs_dim=len(keep) + env.spec.nv + env.spec.extras_dim,
                 act_dim=env.spec.nu, hidden=hidden, keep=keep.tolist(),
                 stages=[{k: s[k] for k in ("step", "frames", "eval_return")} for s in stages],
-                training=json.loads((run_dir / "config.json").read_text()))
+                training=json.loads((run_dir / "config.json").read_text()),
+                training_cpu_seconds=max(line["cpu_seconds"] for line in lines))
     path = policy_path(task, root)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_atomically(path, lambda tmp: save_file(tensors, tmp, metadata={"meta": json.dumps(meta)}))
     return path
+
+
+def read_policy_meta(task: str, root: Path | None = None) -> dict[str, Any] | None:
+    """The JSON metadata of `task`'s committed policy, or None when it has none."""
+    path = policy_path(task, root)
+    if not path.exists():
+        return None
+    with safe_open(str(path), "pt") as f:
+        return dict(json.loads(f.metadata()["meta"]))
 
 
 class SacExpert:

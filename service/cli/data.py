@@ -40,6 +40,7 @@ def summarize(root: Path | None = None) -> list[dict]:
     """One row per task; the expert return is over the top-stage trajectories (the demonstrating agent)."""
     from metacontroller.model.data.store import TaskDataset
     from metacontroller.model.eval.random_baseline import RANDOM_RETURNS_FILE, load_random_returns
+    from metacontroller.model.experts.policies import read_policy_meta
     from metacontroller.model.experts.references import REFERENCE_RETURNS, quality_bar
     from metacontroller.model.suite import TASKS
 
@@ -49,6 +50,7 @@ def summarize(root: Path | None = None) -> list[dict]:
         metas = TaskDataset(name, root).metas()
         top = max((m.stage for m in metas), default=0)
         mean, stderr = _mean_stderr([m.episode_return for m in metas if m.stage == top])
+        policy = read_policy_meta(name) if any(m.expert == "sac" for m in metas) else None
         rows.append({
             "task": name,
             "split": info.split,
@@ -60,6 +62,7 @@ def summarize(root: Path | None = None) -> list[dict]:
             "expert_return_stderr": stderr,
             "random_return": random.get(name),
             "cpu_seconds": sum(m.cpu_seconds for m in metas),
+            "expert_training_cpu_seconds": (policy or {}).get("training_cpu_seconds", 0.0),
             "reference_return": REFERENCE_RETURNS.get(name),
             "weak": mean is not None and (bar := quality_bar(name)) is not None and mean < bar,
         })
@@ -72,16 +75,20 @@ def _fmt(x: float | None, spec: str = ".1f") -> str:
 
 def markdown(rows: list[dict]) -> str:
     """The score table: expert return (mean ± s.e. of the top stage) against random and the reference."""
-    lines = ["| task | split | trajectories | expert | expert return | random | reference | CPU h |",
+    lines = ["| task | split | trajectories | expert | expert return | random | reference | CPU h (+ expert "
+             "training) |",
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         expert = f"{_fmt(r['expert_return_mean'])} ± {_fmt(r['expert_return_stderr'])}"
         if r["weak"]:
             expert = f"**{expert}** (weak)"
         experts = ", ".join(r["experts"]) or "-"
+        cpu = f"{r['cpu_seconds'] / 3600:.2f}"
+        if r["expert_training_cpu_seconds"]:
+            cpu += f" (+ {r['expert_training_cpu_seconds'] / 3600:.2f})"
         lines.append(f"| {r['task']} | {r['split']} | {r['trajectories']} | {experts} | "
                      f"{expert if r['trajectories'] else '-'} | {_fmt(r['random_return'])} | "
-                     f"{_fmt(r['reference_return'], '.0f')} | {r['cpu_seconds'] / 3600:.2f} |")
+                     f"{_fmt(r['reference_return'], '.0f')} | {cpu} |")
     return "\n".join(lines) + "\n"
 
 
@@ -91,7 +98,8 @@ def write_scores(rows: list[dict], root: Path) -> None:
     header = ("Expert demonstrations per task (`metacontroller data summary --write`). Expert return: "
               "mean ± standard error over the top-stage trajectories, out of ~1,000; reference: published "
               "state-based results (none for this project's custom tasks); weak: below its quality bar "
-              "(60% of the reference; hopper-hop: 200).\n\n")
+              "(60% of the reference; hopper-hop: 200); CPU h: generating the demonstrations, plus in "
+              "brackets training the expert where it is a learned policy (SAC).\n\n")
     text = json.dumps(rows, indent=1) + "\n"
     write_atomically(root / "scores.json", lambda tmp: Path(tmp).write_text(text))
     write_atomically(root / "SCORES.md", lambda tmp: Path(tmp).write_text(header + markdown(rows)))
