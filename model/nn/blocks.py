@@ -71,6 +71,26 @@ class AdaptiveLayerNorm(nn.Module):
         return y + self.slot_bias[slot].unsqueeze(1)
 
 
+def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None = None,
+           causal: bool = False, scale: float | None = None) -> torch.Tensor:
+    """``F.scaled_dot_product_attention`` (mask: True = may attend), except in bf16 on CPU.
+
+    There SDPA's kernels ran forward + backward 2.5-3x slower than plain matmul -> softmax -> matmul on
+    this model's short sequences, and made attention a third of a bf16 training step. The plain path
+    takes the softmax in fp32; a row with every key masked gets uniform weights instead of NaN.
+    """
+    if q.device.type != "cpu" or q.dtype != torch.bfloat16:
+        return F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal, scale=scale)
+    scores = (q @ k.transpose(-1, -2)).float() * (q.shape[-1] ** -0.5 if scale is None else scale)
+    if causal:
+        L, S = scores.shape[-2:]
+        tril = torch.ones(L, S, dtype=torch.bool, device=q.device).tril()
+        mask = tril if mask is None else mask & tril
+    if mask is not None:
+        scores = scores.masked_fill(~mask, torch.finfo(scores.dtype).min)
+    return scores.softmax(-1).to(v.dtype) @ v
+
+
 def dropout(x: torch.Tensor, rate: float, training: bool) -> torch.Tensor:
     """Inverted dropout; on CPU with 15-bit masks cut from 64-bit random words.
 
@@ -125,7 +145,7 @@ class Block(nn.Module):
         # Strided views straight into SDPA: no head-major copy going in, and its output is already
         # token-major, so the transpose back is free too.
         q, k, v = qkv.view(B * K, L, 3, H, D // H).transpose(1, 3).unbind(2)  # (B*K, H, L, hs) each
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal)  # (B*K, H, L, hs)
+        y = attend(q, k, v, mask, causal)  # (B*K, H, L, hs)
         y = y.transpose(1, 2).reshape(B, K * L, D)  # (B, K*L, D)
         return dropout(self.out(y, slot), self.dropout, self.training)
 

@@ -10,11 +10,10 @@ from __future__ import annotations
 import math
 
 import torch
-import torch.nn.functional as F
 from torch import nn
 
 from .batch import GLOBAL, HINGE, SLIDE, EpisodeBatch
-from .blocks import Stack, dropout
+from .blocks import Stack, attend, dropout
 from .config import ModelConfig
 
 
@@ -55,7 +54,7 @@ class Matching(nn.Module):
         H = self.heads
         q = self.q(m_q).view(B, Q, J, T, H, D // H).permute(0, 2, 4, 1, 3, 5)  # (B, J, H, Q, T, hs)
         q = q.reshape(B, J * H, Q * T, D // H)  # (B, J*H, Q*T, hs)
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)  # (B, J*H, Q*T, hs)
+        y = attend(q, k, v, mask)  # (B, J*H, Q*T, hs)
         y = y.view(B, J, H, Q, T, D // H).permute(0, 3, 1, 4, 2, 5)  # (B, Q, J, T, H, hs)
         return self.out(y.reshape(B, Q, J, T, D))  # (B, Q, J, T, D)
 

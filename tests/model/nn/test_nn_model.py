@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from metacontroller.model.nn.batch import PAD, EpisodeBatch
-from metacontroller.model.nn.blocks import Block
+from metacontroller.model.nn.blocks import Block, attend
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
 from metacontroller.model.nn.synthetic import random_batch
@@ -112,3 +112,22 @@ def test_check_rejects_left_padding(batch: EpisodeBatch) -> None:
     batch.query_valid[0, 0] = torch.tensor([False, True, True, True, True])
     with pytest.raises(ValueError, match="prefix"):
         batch.check()
+
+
+@pytest.mark.parametrize("kind", ["none", "causal", "mask", "mask+causal"])
+def test_bf16_cpu_attention_matches_sdpa(kind: str) -> None:
+    torch.manual_seed(0)
+    q, k, v = torch.randn(3, 6, 2, 7, 8).unbind(0)  # (N, H, L, hs) each
+    mask = torch.rand(6, 1, 7, 7) > 0.3 if "mask" in kind else None
+    if mask is not None:
+        mask[..., 0] = True  # every query may attend somewhere (SDPA gives NaN otherwise)
+    causal = "causal" in kind
+    full = mask & torch.ones(7, 7, dtype=torch.bool).tril() if mask is not None and causal else mask
+    expected = torch.nn.functional.scaled_dot_product_attention(q, k, v, attn_mask=full,
+                                                                is_causal=causal and mask is None)
+    q16, k16, v16 = (x.bfloat16().requires_grad_() for x in (q, k, v))
+    got = attend(q16, k16, v16, mask, causal)
+    assert got.dtype == torch.bfloat16
+    torch.testing.assert_close(got.float(), expected, atol=3e-2, rtol=3e-2)
+    got.float().sum().backward()
+    assert all(torch.isfinite(x.grad).all() for x in (q16, k16, v16))
