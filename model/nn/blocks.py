@@ -72,7 +72,7 @@ class AdaptiveLayerNorm(nn.Module):
 
 
 def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None = None,
-           causal: bool = False, scale: float | None = None) -> torch.Tensor:
+           causal: bool = False) -> torch.Tensor:
     """``F.scaled_dot_product_attention`` (mask: True = may attend), except in bf16 on CPU.
 
     There SDPA's kernels ran forward + backward 2.5-3x slower than plain matmul -> softmax -> matmul on
@@ -80,8 +80,8 @@ def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor
     takes the softmax in fp32; a row with every key masked gets uniform weights instead of NaN.
     """
     if q.device.type != "cpu" or q.dtype != torch.bfloat16:
-        return F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal, scale=scale)
-    scores = (q @ k.transpose(-1, -2)).float() * (q.shape[-1] ** -0.5 if scale is None else scale)
+        return F.scaled_dot_product_attention(q, k, v, attn_mask=mask, is_causal=causal)
+    scores = (q @ k.transpose(-1, -2)).float() * q.shape[-1] ** -0.5
     if causal:
         L, S = scores.shape[-2:]
         tril = torch.ones(L, S, dtype=torch.bool, device=q.device).tril()
