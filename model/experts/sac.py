@@ -299,9 +299,11 @@ def train(task: str, run_dir: Path, config: SacConfig = SacConfig(), hours: floa
     """Train (or resume) SAC on `task` for `hours` of wall time or until `max_steps` environment steps;
     returns the environment steps done so far. Checkpoints and evaluations land in `run_dir`."""
     torch.set_num_threads(1)
+    env = TaskEnv(task, seed=config.seed)
+    if config.shaping and env.info.embodiment not in POTENTIALS:
+        raise ValueError(f"shaping={config.shaping}: no potential for {env.info.embodiment} in POTENTIALS")
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "snapshots").mkdir(exist_ok=True)
-    env = TaskEnv(task, seed=config.seed)
     keep = kept_qpos(env.info.embodiment)
     low, high = env.action_bounds()
     obs_dim, act_dim = len(keep) + env.spec.nv + env.spec.extras_dim, len(low)
@@ -321,8 +323,6 @@ def train(task: str, run_dir: Path, config: SacConfig = SacConfig(), hours: floa
         env._random.set_state(state["env_rng"])
         step, cpu_done, wall_done = state["step"], state["cpu_seconds"], state["wall_seconds"]
     (run_dir / "config.json").write_text(json.dumps(dict(task=task, **asdict(config)), indent=1))
-    if config.shaping and env.info.embodiment not in POTENTIALS:
-        raise ValueError(f"shaping={config.shaping}: no potential for {env.info.embodiment} in POTENTIALS")
     potential = POTENTIALS[env.info.embodiment] if config.shaping else (lambda env: 0.0)
     stop = time.perf_counter() + hours * 3600
     wall0, cpu0 = time.perf_counter() - wall_done, time.process_time() - cpu_done
