@@ -51,8 +51,9 @@ def seen_task_adapter(
         raise KeyError(f"the backbone was not meta-trained on {task} (it knows {sorted(backbone.tasks)})")
     seen = backbone.embodiments[embodiment]
     dataset = TaskDataset(task, root)
-    top = max(meta.stage for meta in dataset.metas())
-    ids = tuple(meta.index for meta in dataset.metas() if meta.stage == top)[:shots]
+    metas = dataset.metas()
+    top = max(meta.stage for meta in metas)
+    ids = tuple(meta.index for meta in metas if meta.stage == top)[:shots]
     metadata = {
         "backbone_hash": backbone.hash,
         "embodiment_id": embodiment_spec(embodiment).id,
