@@ -24,16 +24,13 @@ from metacontroller.model.data.splits import load_splits
 from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.eval.baselines.fsdt import FSDTConfig, train_fsdt
-from metacontroller.model.eval.baselines.metamorph import (
-    FinetuneMode,
-    MetaMorphCheckpoint,
-    finetune_metamorph,
-)
+from metacontroller.model.eval.baselines.metamorph import FinetuneMode, finetune_metamorph
 from metacontroller.model.eval.fewshot import demo_ids, demonstrations, evaluate, finetune_on_task, score
 from metacontroller.model.eval.rollout import Controller, Rollouts, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
 from metacontroller.model.train.finetune import FinetuneConfig
 from metacontroller.model.train.loop import FitConfig
+from metacontroller.model.train.metamorph import MetaMorphCheckpoint
 from metacontroller.model.weights import Backbone, load_backbone
 
 METHODS = {"fsdt": "FS-DT", "metamorph": "MetaMorph", "ours": "Ours"}

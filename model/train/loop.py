@@ -51,6 +51,8 @@ class FitConfig:
     """With a checkpoint path, save model + optimizer every this many steps (and at the end)."""
     bf16: bool = False
     """bf16 autocast of forward and backward (the loss itself is computed in fp32)."""
+    max_minutes: float = 0.0
+    """Stop after this many minutes (a normal end: checkpointed, selected, reported); 0: no limit."""
     device: str = "cpu"
 
     def __post_init__(self) -> None:
@@ -104,6 +106,7 @@ def fit(
     losses: list[float] = []
     curve: list[tuple[int, float]] = []
     best: tuple[float, int, list[torch.Tensor]] | None = None
+    deadline = started + config.max_minutes * 60 if config.max_minutes else float("inf")
     while step < config.steps:
         if should_stop is not None and should_stop():
             raise TrainingCancelled(f"cancelled at step {step} of {config.steps}")
@@ -117,7 +120,7 @@ def fit(
         optimizer.step()
         step += 1
         losses.append(value.item())
-        last = step == config.steps
+        last = step == config.steps or time.perf_counter() > deadline
         if on_event is not None and (step % config.event_every == 0 or last):
             window = losses[-config.event_every:]
             on_event({"step": step, "total": config.steps, "loss": sum(window) / len(window)})
@@ -135,6 +138,8 @@ def fit(
             if best is None or score > best[0]:
                 # Only the trained tensors change: keep those, not a copy of the whole (frozen) model.
                 best = (score, step, [p.detach().cpu().clone() for p in trainable])
+        if last:
+            break
     model.cpu().eval()
     metrics: dict[str, Any] = {"steps": step, "seconds": time.perf_counter() - started}
     if losses:

@@ -5,13 +5,13 @@ import json
 import logging
 import sys
 
-from metacontroller.model.eval.baselines.metamorph import MetaMorphTrainConfig
+from metacontroller.model.train.metamorph import MetaMorphTrainConfig
 
 Args = MetaMorphTrainConfig
 
 
 def run(args: MetaMorphTrainConfig) -> int:
-    from metacontroller.model.eval.baselines.metamorph import meta_train
+    from metacontroller.model.train.metamorph import meta_train
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
 

@@ -1,10 +1,6 @@
-"""What the baselines share: a token-space controller and the masked behaviour-cloning loss (their trainer
-is `metacontroller.model.train.loop.fit`, the one our fine-tuning uses).
-
-Both baselines learn from the same `EpisodeBatch`es as the Meta-Controller (`sample_episodes`), so data,
-batch size and step counts line up with ours. They have no support set, so they ignore the support/query
-split and regress the actions of every window of a row.
-"""
+"""What the baselines share at evaluation: a token-space controller behind the rollout interface. Their
+objective is `metacontroller.model.nn.bc`, their trainer `metacontroller.model.train.loop.fit` (the one
+our fine-tuning uses)."""
 
 from abc import ABC, abstractmethod
 
@@ -12,7 +8,6 @@ import numpy as np
 import torch
 
 from metacontroller.model.embodiment import ActionCodec, EmbodimentSpec, Normalizer, StateTokenizer
-from metacontroller.model.nn.batch import EpisodeBatch
 
 
 class TokenController(ABC):
@@ -39,19 +34,3 @@ class TokenController(ABC):
             tokens = self.predict(torch.from_numpy(features.astype(np.float32))).numpy().astype(np.float64)
         tokens[~self.spec.actuated_mask] = 0.0
         return self.codec.decode(tokens)
-
-
-def windows(batch: EpisodeBatch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Support and query windows of a row together: states (B, N, T, J, 3), actions (B, N, T, J), valid
-    (B, N, T)."""
-    states = torch.cat([batch.support_states, batch.query_states], dim=1)  # (B, S+Q, T, J, 3)
-    actions = torch.cat([batch.support_actions, batch.query_actions], dim=1)  # (B, S+Q, T, J)
-    valid = torch.cat([batch.support_valid, batch.query_valid], dim=1)  # (B, S+Q, T)
-    return states, actions, valid
-
-
-def bc_loss(pred: torch.Tensor, actions: torch.Tensor, valid: torch.Tensor,
-            actuated: torch.Tensor) -> torch.Tensor:
-    """MSE over actuated tokens of valid steps (the loss of our meta-training): pred, actions (B, N, T, J)."""
-    weight = (valid.unsqueeze(-1) & actuated[:, None, None, :]).float()  # (B, N, T, J)
-    return ((pred - actions).square() * weight).sum() / weight.sum().clamp(min=1.0)

@@ -17,7 +17,8 @@ from torch import nn
 
 from metacontroller.model.data.episodes import Demo, EpisodeShape, sample_episodes, tokenize
 from metacontroller.model.embodiment import TOKEN_FEATURES, EmbodimentSpec, Normalizer
-from metacontroller.model.eval.baselines.common import TokenController, bc_loss, windows
+from metacontroller.model.eval.baselines.common import TokenController
+from metacontroller.model.nn.bc import bc_loss, windows
 from metacontroller.model.nn.blocks import Stack, dropout
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.train.loop import FitConfig, fit

@@ -7,18 +7,11 @@ import pytest
 import torch
 from support.demos import rollout_demos, write_dataset
 
-from metacontroller.model.eval.baselines import (
-    FSDTConfig,
-    MetaMorph,
-    MetaMorphCheckpoint,
-    MetaMorphConfig,
-    MetaMorphTrainConfig,
-    finetune_metamorph,
-    meta_train,
-    train_fsdt,
-)
-from metacontroller.model.eval.baselines.common import bc_loss
+from metacontroller.model.eval.baselines import FSDTConfig, finetune_metamorph, train_fsdt
+from metacontroller.model.nn.bc import bc_loss
+from metacontroller.model.nn.metamorph import MetaMorph, MetaMorphConfig
 from metacontroller.model.train.loop import FitConfig
+from metacontroller.model.train.metamorph import MetaMorphCheckpoint, MetaMorphTrainConfig, meta_train
 
 TINY_FSDT = FSDTConfig(hidden=32, heads=2, blocks=1, history=4, dropout=0.0)
 TRAIN_TASKS = ("pendulum-swingup", "reacher-hard")
@@ -137,4 +130,4 @@ def test_metamorph_keeps_a_seen_robots_normalizer(metamorph):
     _, checkpoint = metamorph
     env, demos = rollout_demos("reacher-hard", count=2, steps=20)
     controller, _ = finetune_metamorph(checkpoint, env.spec, demos, FitConfig(steps=1, batch_size=1))
-    assert controller.normalizer is checkpoint.normalizers["reacher"]
+    assert controller.normalizer.to_dict() == checkpoint.normalizers["reacher"]

@@ -125,3 +125,29 @@ def test_a_seen_task_runs_closed_loop_on_its_meta_trained_slots(tmp_path, datase
     assert len(returns.returns) == 1 and np.isfinite(returns.mean)
     with pytest.raises(KeyError, match="not meta-trained on walker-walk"):
         seen_task_adapter(backbone, "walker-walk", root=datasets)
+
+
+def test_both_meta_trainings_run_from_a_token_file_without_mujoco(tmp_path, datasets):
+    """The lent-GPU path (model/train/gpu_meta.sh): no MuJoCo or dm_control there, only the token file."""
+    from metacontroller.model.train.meta import MetaDataset
+
+    MetaDataset.load(TASKS, datasets).save(tmp_path / "tokens.npz")
+    script = f"""
+import sys
+sys.modules["mujoco"] = sys.modules["dm_control"] = None  # any import of them now fails
+from pathlib import Path
+from metacontroller.model.train.meta import TrainConfig, train
+from metacontroller.model.train.metamorph import MetaMorphTrainConfig, meta_train
+tokens, root = Path({str(tmp_path / "tokens.npz")!r}), Path({str(tmp_path)!r})
+ours = train(TrainConfig(run_dir=root / "ours", tokens=tokens, steps=2, batch_size=2, hidden=32, heads=2,
+                         blocks=1, lora_rank=4, warmup=1, threads=1))
+theirs = meta_train(MetaMorphTrainConfig(run_dir=root / "mm", tokens=tokens, steps=1000, max_minutes=1e-9,
+                                         batch_size=2, hidden=32, heads=2, blocks=1, warmup=1, threads=1))
+print(ours.info["steps"], theirs.info["metrics"]["steps"], sorted(theirs.normalizers))
+"""
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    # MetaMorph stopped at its deadline after one step, and saved both checkpoint and model.
+    mm = tmp_path / "mm"
+    assert out.stdout.split() == ["2", "1", "['cartpole',", "'pendulum',", "'reacher']"]
+    assert (mm / "checkpoint.pt").is_file() and (mm / "model" / "config.json").is_file()
