@@ -70,8 +70,8 @@ class TableConfig:
     """Tasks (default: the 8 held-out tasks)."""
     backbone: str = "shipped"
     """Ours: `shipped`, `random` or a backbone directory."""
-    metamorph: Path = Path("runs/metamorph/model")
-    """The meta-trained MetaMorph model (`metacontroller metamorph` writes RUN_DIR/model)."""
+    metamorph: Path = Path(__file__).parents[1] / "weights" / "metamorph"
+    """The meta-trained MetaMorph model: the committed one, or RUN_DIR/model of `metacontroller metamorph`."""
     metamorph_mode: FinetuneMode = "full"
     """MetaMorph fine-tuning: every parameter (`full`) or only the parts outside the transformer (`head`)."""
     steps: int = 300

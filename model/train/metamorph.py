@@ -91,6 +91,8 @@ class MetaMorphTrainConfig:
     """Train from this token file (`metacontroller train --write-tokens`) instead of the datasets."""
     max_minutes: float = 0.0
     """Stop after this many minutes of training (checkpointed, model written); 0: no limit."""
+    init: Path | None = None
+    """Without a checkpoint, start from this MetaMorph model's weights (e.g. one brought back from a GPU)."""
     checkpoint_every: int = 500
     log_every: int = 50
     seed: int = 0
@@ -109,6 +111,8 @@ def meta_train(config: MetaMorphTrainConfig,
     torch.manual_seed(config.seed)
     model = MetaMorph(MetaMorphConfig(hidden=config.hidden, heads=config.heads, blocks=config.blocks,
                                       dropout=config.dropout))
+    if config.init:  # a checkpoint in RUN_DIR, if any, still wins: fit() resumes from it
+        model.load_state_dict(MetaMorphCheckpoint.load(config.init).model.state_dict())
     shape = EpisodeShape(config.support, config.query, config.history, config.pack_tokens)
     fit_config = FitConfig(steps=config.steps, batch_size=config.batch_size,
                            learning_rate=config.learning_rate, warmup=config.warmup, decay=True,

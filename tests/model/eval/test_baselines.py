@@ -110,6 +110,16 @@ def test_metamorph_meta_trains_saves_loads_and_resumes(metamorph):
     assert [e["step"] for e in events] == [4, 5] and resumed.info["metrics"]["steps"] == 5
 
 
+def test_metamorph_meta_training_starts_from_an_init_model(metamorph, tmp_path):
+    config, _ = metamorph
+    init = MetaMorphCheckpoint.load(config.run_dir / "model")
+    # A near-zero learning rate: the one step leaves the weights where `init` put them.
+    started = meta_train(replace(config, run_dir=tmp_path / "next", init=config.run_dir / "model", steps=1,
+                                 learning_rate=1e-9))  # fmt: skip
+    for k, v in init.model.state_dict().items():
+        assert torch.allclose(started.model.state_dict()[k], v, atol=1e-6), k
+
+
 @pytest.mark.parametrize("mode", ["full", "head"])
 def test_metamorph_finetunes_on_an_unseen_robot_and_acts(metamorph, unseen, mode):
     _, checkpoint = metamorph
