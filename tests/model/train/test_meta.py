@@ -125,6 +125,8 @@ def test_a_seen_task_runs_closed_loop_on_its_meta_trained_slots(tmp_path, datase
     assert len(returns.returns) == 1 and np.isfinite(returns.mean)
     with pytest.raises(KeyError, match="not meta-trained on walker-walk"):
         seen_task_adapter(backbone, "walker-walk", root=datasets)
+    with pytest.raises(FileNotFoundError, match="no trajectories of reacher-hard"):
+        seen_task_adapter(backbone, task, root=tmp_path / "empty")
 
 
 def test_both_meta_trainings_run_from_a_token_file_without_mujoco(tmp_path, datasets):
