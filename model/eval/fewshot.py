@@ -53,7 +53,7 @@ def seen_task_adapter(
     dataset = TaskDataset(task, root)
     metas = dataset.metas()
     if not metas:
-        raise FileNotFoundError(f"no trajectories of {task} in {dataset.folder} (run `metacontroller datagen`)")
+        raise FileNotFoundError(f"no trajectories of {task} in {dataset.folder} (`metacontroller datagen`)")
     top = max(meta.stage for meta in metas)
     ids = tuple(meta.index for meta in metas if meta.stage == top)[:shots]
     metadata = {
