@@ -200,6 +200,12 @@ class MetaDataset:
         return cls(tasks, meta["task_names"], meta["embodiment_names"], meta["task_embodiment"],
                    meta["normalizers"], meta["digest"])  # fmt: skip
 
+    @classmethod
+    def open(cls, tokens: Path | None, names: tuple[str, ...] = (),
+             root: Path | None = None) -> "MetaDataset":
+        """The token file when one is given (no MuJoCo needed), else the datasets tokenized."""
+        return cls.from_file(tokens) if tokens else cls.load(names, root)
+
     def sample(self, batch_size: int, shape: EpisodeShape, rng: np.random.Generator):
         picks = rng.integers(0, len(self.tasks), size=batch_size)
         return sample_episodes([self.tasks[i] for i in picks], [self.task_embodiment[i] for i in picks],
@@ -271,11 +277,7 @@ def train(config: TrainConfig) -> Backbone:
         if config.device == "cuda" and world > 1
         else config.device
     )
-    data = (
-        MetaDataset.from_file(config.tokens)
-        if config.tokens
-        else MetaDataset.load(config.tasks, config.datasets)
-    )
+    data = MetaDataset.open(config.tokens, config.tasks, config.datasets)
     model_config = config.model_config(len(data.embodiment_names), len(data.task_names))
     torch.manual_seed(config.seed)
     model = MetaController(model_config).to(device)

@@ -106,8 +106,7 @@ def meta_train(config: MetaMorphTrainConfig,
     """Behaviour-clone MetaMorph on every training task, without task identity; save RUN_DIR/model."""
     if config.threads:
         torch.set_num_threads(config.threads)
-    data = MetaDataset.from_file(config.tokens) if config.tokens else MetaDataset.load(config.tasks,
-                                                                                       config.datasets)
+    data = MetaDataset.open(config.tokens, config.tasks, config.datasets)
     torch.manual_seed(config.seed)
     model = MetaMorph(MetaMorphConfig(hidden=config.hidden, heads=config.heads, blocks=config.blocks,
                                       dropout=config.dropout))
