@@ -34,9 +34,11 @@ class MetaMorphCheckpoint:
     normalizers: dict[str, dict] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
 
-    def save(self, directory: Path) -> None:
+    def save(self, directory: Path, half: bool = False) -> None:
+        """With `half`, floating-point weights are stored as float16 (half the size); `load` upcasts."""
         directory.mkdir(parents=True, exist_ok=True)
-        state = {k: v.detach().cpu().contiguous() for k, v in self.model.state_dict().items()}
+        state = {k: (v.half() if half and v.is_floating_point() else v).detach().cpu().contiguous()
+                 for k, v in self.model.state_dict().items()}  # fmt: skip
         meta = {"type": FORMAT, "model": asdict(self.model.config), "normalizers": self.normalizers,
                 "info": self.info}  # fmt: skip
         write_atomically(directory / "model.safetensors", lambda tmp: save_file(state, tmp))
@@ -93,6 +95,8 @@ class MetaMorphTrainConfig:
     """Stop after this many minutes of training (checkpointed, model written); 0: no limit."""
     init: Path | None = None
     """Without a checkpoint, start from this MetaMorph model's weights (e.g. one brought back from a GPU)."""
+    half: bool = False
+    """Write RUN_DIR/model in float16 (half the size; loading upcasts, as `metacontroller train --half`)."""
     checkpoint_every: int = 500
     log_every: int = 50
     seed: int = 0
@@ -128,5 +132,5 @@ def meta_train(config: MetaMorphTrainConfig,
     info = {"tasks": data.task_names, "dataset_hash": data.digest, "metrics": metrics,
             "train_config": {k: str(v) for k, v in asdict(config).items()}}  # fmt: skip
     checkpoint = MetaMorphCheckpoint(model, data.normalizers, info)
-    checkpoint.save(config.run_dir / "model")
+    checkpoint.save(config.run_dir / "model", half=config.half)
     return checkpoint

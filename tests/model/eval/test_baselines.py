@@ -110,6 +110,18 @@ def test_metamorph_meta_trains_saves_loads_and_resumes(metamorph):
     assert [e["step"] for e in events] == [4, 5] and resumed.info["metrics"]["steps"] == 5
 
 
+def test_metamorph_model_saved_in_half_precision_loads_as_float32(metamorph, tmp_path):
+    _, checkpoint = metamorph
+    checkpoint.save(tmp_path / "half", half=True)
+    checkpoint.save(tmp_path / "full")
+    size = {name: (tmp_path / name / "model.safetensors").stat().st_size for name in ("half", "full")}
+    assert size["half"] < 0.6 * size["full"]
+    loaded = MetaMorphCheckpoint.load(tmp_path / "half")
+    for k, v in checkpoint.model.state_dict().items():
+        assert loaded.model.state_dict()[k].dtype == v.dtype
+        assert torch.equal(loaded.model.state_dict()[k], v.half().to(v.dtype)), k
+
+
 def test_metamorph_meta_training_starts_from_an_init_model(metamorph, tmp_path):
     config, _ = metamorph
     init = MetaMorphCheckpoint.load(config.run_dir / "model")
