@@ -1,8 +1,9 @@
 """Few-shot fine-tuning: train only one (embodiment, task) adapter slot on a handful of demonstrations.
 
-Everything shared is frozen. The new slot starts from the most similar robot the backbone has seen (same
-token kinds; else the longest common kind prefix, with p_s^E interpolated to the new token count), found
-automatically from the backbone's metadata. Support and query windows come from disjoint demonstrations.
+Everything shared is frozen. The new slots start as copies of a seen (embodiment, task) pair, found
+automatically: among the seen robots with the closest token layout (same token kinds; else the longest
+common kind prefix, with p_s^E interpolated to the new token count), the task whose slots best predict the
+demos' actions. Support and query windows come from disjoint demonstrations.
 """
 
 import time
@@ -11,12 +12,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import torch
 
 from metacontroller.model.data.episodes import Demo, EpisodeShape, sample_episodes, tokenize
 from metacontroller.model.embodiment import EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.nn.adapters import extract_adapter, freeze_shared, model_for_new_slot
 from metacontroller.model.nn.batch import EpisodeBatch
+from metacontroller.model.nn.model import MetaController
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.loop import FitConfig, fit
 from metacontroller.model.weights import Backbone
@@ -51,18 +54,56 @@ class FinetuneConfig:
             raise InvalidInputError(f"batch_size must be an integer in [1, 256], got {self.batch_size!r}")
 
 
-def closest_seen_embodiment(backbone: Backbone, spec: EmbodimentSpec) -> tuple[str | None, int]:
-    """(name, shared kind-prefix length) of the seen embodiment whose token layout best matches `spec`."""
+def closest_seen_embodiments(backbone: Backbone, spec: EmbodimentSpec) -> tuple[list[str], int]:
+    """The seen embodiments whose token layout best matches `spec` (ties all kept), and the length of the
+    token-kind prefix they share with it (0 and [] when none shares even the first kind)."""
     kinds = tuple(int(k) for k in spec.kind_ids)
-    best, best_score = None, (0, 0)
+    best: list[str] = []
+    best_score = (0, 0)
     for name, seen in backbone.embodiments.items():
         prefix = 0
         while prefix < min(len(kinds), len(seen.kinds)) and kinds[prefix] == seen.kinds[prefix]:
             prefix += 1
         score = (int(seen.kinds == kinds), prefix)
         if score > best_score:
-            best, best_score = name, score
+            best, best_score = [name], score
+        elif score == best_score and score > (0, 0):
+            best.append(name)
     return best, best_score[1]
+
+
+@torch.no_grad()
+def _demo_loss(model: MetaController, batches: Sequence[EpisodeBatch]) -> float:
+    device = next(model.parameters()).device
+    model.eval()
+    return float(np.mean([model(batch.to(device))[0].item() for batch in batches]))
+
+
+def starting_model(
+    backbone: Backbone, spec: EmbodimentSpec, batches: Sequence[EpisodeBatch]
+) -> tuple[MetaController, str | None, dict[str, float]]:
+    """The one-slot model fine-tuning starts from, the "embodiment/task" whose slots it copies, and the
+    loss on `batches` (windows of the demos) of every candidate.
+
+    Candidates are the tasks of the seen robots with the closest token layout; the one whose slots best
+    predict the demos' actions wins. So a new task of a seen robot (walker walk-backwards) starts from its
+    most similar seen task, and a new robot from the task of a similar robot that fits it best. With no
+    similar robot, the slots start fresh."""
+    best: tuple[float, MetaController | None, str | None] = (float("inf"), None, None)
+    losses: dict[str, float] = {}
+    names, _ = closest_seen_embodiments(backbone, spec)
+    for name in names:
+        seen = backbone.embodiments[name]
+        for task in [task for task in backbone.tasks if task.split("-")[0] == name] or [None]:
+            model = model_for_new_slot(
+                backbone.model, embodiment=seen.slot, task=backbone.tasks[task] if task else None,
+                source_tokens=len(seen.kinds), target_tokens=spec.num_tokens)  # fmt: skip
+            key = f"{name}/{task}"
+            losses[key] = _demo_loss(model, batches)
+            if losses[key] < best[0]:
+                best = (losses[key], model, key)
+    _, model, source = best
+    return (model or model_for_new_slot(backbone.model)).train(), source, losses
 
 
 def finetune(
@@ -84,22 +125,15 @@ def finetune(
         )
     started = time.perf_counter()
     data = tokenize(spec, demos)
-    source, _ = closest_seen_embodiment(backbone, spec)
-    seen = backbone.embodiments.get(source) if source else None
-    source_task = next((slot for name, slot in backbone.tasks.items() if name.split("-")[0] == source), None)
-    model = model_for_new_slot(
-        backbone.model,
-        embodiment=seen.slot if seen else None,
-        task=source_task,
-        source_tokens=len(seen.kinds) if seen else None,
-        target_tokens=spec.num_tokens if seen else None,
-    )
-    trainable = freeze_shared(model)
     shape = EpisodeShape(history=backbone.config.history)
     B = config.batch_size
 
     def sample(rng: np.random.Generator) -> EpisodeBatch:
         return sample_episodes([data] * B, [0] * B, [0] * B, shape, rng)
+
+    probe = np.random.default_rng(config.seed + 1)  # fixed windows: every candidate sees the same ones
+    model, source, candidate_losses = starting_model(backbone, spec, [sample(probe) for _ in range(2)])
+    trainable = freeze_shared(model)
 
     def snapshot() -> Adapter:
         metadata = {
@@ -110,7 +144,7 @@ def finetune(
             "num_tokens": spec.num_tokens,
             "normalizer": data.normalizer,
             "initialized_from": source,
-            "metrics": {"demonstrations": len(demos)},
+            "metrics": {"demonstrations": len(demos), "initial_losses": candidate_losses},
         }
         return Adapter(tensors=extract_adapter(model, 0, 0), metadata=metadata)
 

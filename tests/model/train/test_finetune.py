@@ -1,3 +1,5 @@
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -56,7 +58,25 @@ def test_new_robot_starts_from_the_closest_seen_layout(tiny_backbone):
                         embodiments={"other": SeenEmbodiment(0, (0,)), "same": SeenEmbodiment(1, kinds)},
                         tasks={"same-x": 1})  # fmt: skip
     adapter = finetune(backbone, env.spec, demos, env.name, FinetuneConfig(steps=1, batch_size=1))
-    assert adapter.metadata["initialized_from"] == "same"
+    assert adapter.metadata["initialized_from"] == "same/same-x"
+
+
+def test_new_task_starts_from_the_seen_task_that_best_predicts_the_demos(tiny_backbone):
+    env, demos = rollout_demos("reacher_four-hard", count=2, steps=20)
+    kinds = tuple(int(k) for k in env.spec.kind_ids)
+    # A backbone that has "seen" this task: slot 1 holds an adapter trained on these demos, slot 0 does not.
+    trained = finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(steps=40, learning_rate=1e-2))
+    model = copy.deepcopy(tiny_backbone.model)
+    params = dict(model.named_parameters())
+    with torch.no_grad():
+        for name, kind in adaptive_parameters(model).items():
+            params[name][1].copy_(trained.tensors[f"{kind}.{name}"])
+    backbone = Backbone(model, tiny_backbone.config, tiny_backbone.hash, tasks={"same-a": 0, "same-b": 1},
+                        embodiments={"same": SeenEmbodiment(1, kinds)})  # fmt: skip
+    adapter = finetune(backbone, env.spec, demos, env.name, FinetuneConfig(steps=1, batch_size=2))
+    losses = adapter.metadata["metrics"]["initial_losses"]
+    assert set(losses) == {"same/same-a", "same/same-b"} and losses["same/same-b"] < losses["same/same-a"]
+    assert adapter.metadata["initialized_from"] == "same/same-b"
 
 
 def test_cancel_and_bad_inputs(tiny_backbone):
