@@ -2,16 +2,17 @@
 
 For each (method, task): train on the task's fixed k-shot demonstrations (ours: `finetune_on_task`; the
 baselines: their own training), select snapshots on the selection states, report the return on the
-evaluation states and its normalized score. Every finished cell is cached as
-RESULTS/table1-<k>shot/<method>/<task>.json together with the settings and weights that produced it, so an
-interrupted run resumes and a run with other settings recomputes. The table itself is written as
+evaluation states and its normalized score. A cell repeats this for `train_seeds` training seeds and
+reports their mean. Every finished training run is cached in RESULTS/table1-<k>shot/<method>/<task>.json
+together with the settings and weights that produced it, so an interrupted run resumes, more seeds add to
+the runs already there, and a run with other settings recomputes. The table itself is written as
 RESULTS/table1-<k>shot.json and .md.
 """
 
 import hashlib
 import json
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -89,6 +90,10 @@ class TableConfig:
     results: Path = Path("results")
     """Output folder: table1-<k>shot.json / .md and the per-cell cache table1-<k>shot/."""
     seed: int = 0
+    """Training seed of a cell's first run."""
+    train_seeds: int = 1
+    """Few-shot training runs per cell (seeds `seed`, `seed + 1`, ...). A cell reports their mean, +- the
+    standard error over the runs (over the evaluation states when there is one run)."""
     threads: int = 0
     """torch threads (0: torch's default)."""
 
@@ -101,6 +106,8 @@ class TableConfig:
             raise InvalidInputError(f"unknown tasks {bad!r} (see `metacontroller suite list`)")
         if not isinstance(self.shots, int) or self.shots < 1:
             raise InvalidInputError(f"shots must be a positive integer, got {self.shots!r}")
+        if not isinstance(self.train_seeds, int) or self.train_seeds < 1:
+            raise InvalidInputError(f"train_seeds must be a positive integer, got {self.train_seeds!r}")
         if self.eval_episodes < 0:
             raise InvalidInputError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
 
@@ -113,6 +120,10 @@ class TableConfig:
     @property
     def task_names(self) -> tuple[str, ...]:
         return self.tasks or HELD_OUT
+
+    @property
+    def training_seeds(self) -> tuple[int, ...]:
+        return tuple(range(self.seed, self.seed + self.train_seeds))
 
     @property
     def name(self) -> str:
@@ -155,14 +166,15 @@ class _Sources:
 
 def _settings(config: TableConfig, method: str, task: str, weights: str,
               seeds: tuple[int, ...]) -> dict[str, Any]:
-    """Everything a cell's result depends on; a cached cell is reused only when this matches."""
+    """Everything a training run's result depends on, but its seed: cached runs are reused only when this
+    matches."""
     ids = demo_ids(config.shots)
     dataset = TaskDataset(task, check=False)
     demos = hashlib.sha256(b"".join(dataset.path(i).read_bytes() for i in ids if i in dataset.indices))
     settings = {"method": method, "shots": config.shots, "demo_ids": list(ids),
                 "demos": "sha256-" + demos.hexdigest()[:32],
                 "steps": config.steps, "batch_size": config.batch_size, "select_every": config.select_every,
-                "seed": config.seed, "eval_seeds": list(seeds), "weights": weights}  # fmt: skip
+                "eval_seeds": list(seeds), "weights": weights}  # fmt: skip
     if method == "ours":
         settings["learning_rate"] = config.learning_rate
     elif method == "fsdt":
@@ -190,7 +202,7 @@ def _train_and_evaluate(method: str, task: str, config: TableConfig, sources: _S
                                          batch_size=config.batch_size, seed=config.seed,
                                          select_every=config.select_every)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
-        adapter.save(cell_dir / f"{task}.safetensors")
+        adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
         return evaluate(backbone, adapter, task, demos, seeds), dict(adapter.metadata["metrics"])
     if method == "fsdt":
         fsdt, metrics = train_fsdt(spec, demos, FSDTConfig(), _fit_config(config, config.learning_rate),
@@ -203,10 +215,48 @@ def _train_and_evaluate(method: str, task: str, config: TableConfig, sources: _S
     return rollout(task, metamorph, seeds), metrics
 
 
+def _summarize(runs: list[dict[str, Any]], seeds: list[int], settings: dict[str, Any]) -> dict[str, Any]:
+    """A cell: the mean over its training runs, +- the standard error over them (with one run: its own,
+    over the evaluation states)."""
+
+    def mean_and_stderr(quantity: str) -> dict[str, float]:
+        values = np.array([r[f"{quantity}_mean"] for r in runs])
+        stderr = values.std(ddof=1) / np.sqrt(len(values)) if len(runs) > 1 else runs[0][f"{quantity}_stderr"]
+        return {f"{quantity}_mean": float(values.mean()), f"{quantity}_stderr": float(stderr)}
+
+    return {**mean_and_stderr("normalized"), **mean_and_stderr("return"), "seeds": list(seeds),
+            "train_seeds": [r["seed"] for r in runs], "expert": runs[0]["expert"],
+            "random": runs[0]["random"], "runs": runs, "settings": settings}  # fmt: skip
+
+
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(data, indent=1) + "\n"
     write_atomically(path, lambda tmp: Path(tmp).write_text(text))
+
+
+def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, seeds: list[int], path: Path,
+               settings: dict[str, Any], event: Callable[[dict[str, Any]], None]) -> dict[str, Any]:
+    """One cell: its training runs, each reused from `path` when cached with these settings, else trained,
+    evaluated and added there."""
+    cached = json.loads(path.read_text()) if path.exists() else {}
+    runs = {r["seed"]: r for r in cached.get("runs", [])} if cached.get("settings") == settings else {}
+    for seed in config.training_seeds:
+        if seed in runs:
+            event({"cached": str(path), "seed": seed})
+            continue
+        path.parent.mkdir(parents=True, exist_ok=True)
+        returns, train = _train_and_evaluate(method, task, replace(config, seed=seed), sources, tuple(seeds),
+                                             path.parent, event)  # fmt: skip
+        result = score(task, returns)
+        runs[seed] = {"seed": seed, "normalized_mean": result.normalized_mean,
+                      "normalized_stderr": result.normalized_stderr, "return_mean": returns.mean,
+                      "return_stderr": returns.stderr, "returns": list(returns.returns),
+                      "expert": result.expert, "random": result.random, "train": train}  # fmt: skip
+        # Runs of seeds this invocation did not ask for stay in the file.
+        _write_json(path, {"settings": settings, "runs": [runs[k] for k in sorted(runs)]})
+        event({"seed": seed, "normalized_mean": result.normalized_mean, "return_mean": returns.mean})
+    return _summarize([runs[k] for k in config.training_seeds], seeds, settings)
 
 
 def run_table(config: TableConfig, command: str = "",
@@ -219,38 +269,23 @@ def run_table(config: TableConfig, command: str = "",
     methods: dict[str, Any] = {}
     for method in config.method_ids:
         cells: dict[str, Any] = {}
-        cell_dir = config.results / config.name / method
         weights = sources.weights(method)
         for task in config.task_names:
-            path = cell_dir / f"{task}.json"
+            path = config.results / config.name / method / f"{task}.json"
             settings = json.loads(json.dumps(_settings(config, method, task, weights, tuple(seeds))))
 
             def event(e: dict[str, Any], method: str = method, task: str = task) -> None:
                 if on_event is not None:
                     on_event({"method": method, "task": task, **e})
 
-            cached = json.loads(path.read_text()) if path.exists() else {}
-            if cached.get("settings") == settings:
-                cells[task] = cached
-                event({"cached": str(path)})
-                continue
-            cell_dir.mkdir(parents=True, exist_ok=True)
-            returns, train = _train_and_evaluate(method, task, config, sources, tuple(seeds), cell_dir, event)
-            result = score(task, returns)
-            cells[task] = {"normalized_mean": result.normalized_mean,
-                           "normalized_stderr": result.normalized_stderr,
-                           "return_mean": returns.mean, "return_stderr": returns.stderr,
-                           "returns": list(returns.returns), "seeds": list(returns.seeds),
-                           "expert": result.expert, "random": result.random, "train": train,
-                           "settings": settings}  # fmt: skip
-            _write_json(path, cells[task])
-            event({"normalized_mean": result.normalized_mean, "return_mean": returns.mean})
+            cells[task] = _cell_runs(method, task, config, sources, seeds, path, settings, event)
         means = [c["normalized_mean"] for c in cells.values()]
         methods[method] = {"name": METHODS[method], "tasks": cells,
                            "average": {"normalized_mean": float(np.mean(means)), "tasks": len(means)}}
     table = {"table": config.name, "shots": config.shots, "command": command,
              "date": datetime.now(UTC).isoformat(timespec="seconds"), "tasks": list(config.task_names),
-             "eval_seeds": list(seeds), "methods": methods, "paper": paper_rows(config.shots)}  # fmt: skip
+             "eval_seeds": list(seeds), "train_seeds": list(config.training_seeds), "methods": methods,
+             "paper": paper_rows(config.shots)}  # fmt: skip
     _write_json(config.results / f"{config.name}.json", table)
     (config.results / f"{config.name}.md").write_text(markdown(table))
     return table
@@ -277,7 +312,8 @@ def markdown(table: dict[str, Any]) -> str:
         f"Command: `{table['command']}`  ",
         f"Date: {table['date']}  ",
         f"Evaluation: {len(table['eval_seeds'])} initial states per task; selection on the separate "
-        "selection states.",
+        f"selection states; {len(table['train_seeds'])} training run(s) per cell"
+        + (", ± over the runs." if len(table["train_seeds"]) > 1 else ", ± over the evaluation states."),
         "",
         header,
         "|---" * (len(COLUMNS) + 2) + "|",

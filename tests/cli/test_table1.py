@@ -51,7 +51,8 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     assert list(table["methods"]) == ["fsdt", "metamorph", "ours"] and table["eval_seeds"] == [100_000]
     for row in table["methods"].values():
         cell = row["tasks"]["reacher_four-easy"]
-        assert cell["seeds"] == [100_000] and len(cell["returns"]) == 1 and cell["train"]["steps"] == 2
+        assert cell["seeds"] == [100_000] and cell["train_seeds"] == [0] and len(cell["runs"]) == 1
+        assert len(cell["runs"][0]["returns"]) == 1 and cell["runs"][0]["train"]["steps"] == 2
         assert math.isfinite(cell["normalized_mean"]) and cell["expert"] == 500.0
         assert row["average"] == {"normalized_mean": cell["normalized_mean"], "tasks": 1}
     assert table["paper"]["ours"]["average"] == 71.1
@@ -62,8 +63,18 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     assert [r.split(" | ")[0] for r in rows[1:]] == ["| FS-DT", "| MetaMorph", "| Ours", "| *paper: FS-DT*",
                                                      "| *paper: MetaMorph*", "| *paper: Ours*"]  # fmt: skip
     assert rows[-1].endswith("| 71.1 |") and all(len(r.split(" | ")) == 10 for r in rows)
-    assert (results / "table1-5shot" / "ours" / "reacher_four-easy.safetensors").exists()
+    assert (results / "table1-5shot" / "ours" / "reacher_four-easy-0.safetensors").exists()
 
     # A second run finds every cell cached; other settings would recompute.
     out = metacontroller(*args, env=env)
     assert out.returncode == 0 and out.stderr.count('"cached"') == 3, out.stderr[-3000:]
+
+    # A second training seed trains once more per cell, reuses the first run, and averages both.
+    fsdt_only = ["fsdt" if a == "ours,fsdt,metamorph" else a for a in args]
+    out = metacontroller(*fsdt_only, "--train-seeds", "2", env=env)
+    assert out.returncode == 0 and out.stderr.count('"cached"') == 1, out.stderr[-3000:]
+    table = json.loads((results / "table1-5shot.json").read_text())
+    cell = table["methods"]["fsdt"]["tasks"]["reacher_four-easy"]
+    means = [run["normalized_mean"] for run in cell["runs"]]
+    assert cell["train_seeds"] == [0, 1] and math.isclose(cell["normalized_mean"], sum(means) / 2)
+    assert "2 training run(s) per cell, ± over the runs" in (results / "table1-5shot.md").read_text()
