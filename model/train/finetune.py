@@ -54,9 +54,9 @@ class FinetuneConfig:
             raise InvalidInputError(f"batch_size must be an integer in [1, 256], got {self.batch_size!r}")
 
 
-def closest_seen_embodiments(backbone: Backbone, spec: EmbodimentSpec) -> tuple[list[str], int]:
-    """The seen embodiments whose token layout best matches `spec` (ties all kept), and the length of the
-    token-kind prefix they share with it (0 and [] when none shares even the first kind)."""
+def closest_seen_embodiments(backbone: Backbone, spec: EmbodimentSpec) -> list[str]:
+    """The seen embodiments whose token layout best matches `spec`: the same token kinds, else the longest
+    common kind prefix (ties all kept; none when no seen robot shares even the first kind)."""
     kinds = tuple(int(k) for k in spec.kind_ids)
     best: list[str] = []
     best_score = (0, 0)
@@ -69,7 +69,7 @@ def closest_seen_embodiments(backbone: Backbone, spec: EmbodimentSpec) -> tuple[
             best, best_score = [name], score
         elif score == best_score and score > (0, 0):
             best.append(name)
-    return best, best_score[1]
+    return best
 
 
 @torch.no_grad()
@@ -91,8 +91,7 @@ def starting_model(
     similar robot, the slots start fresh."""
     best: tuple[float, MetaController | None, str | None] = (float("inf"), None, None)
     losses: dict[str, float] = {}
-    names, _ = closest_seen_embodiments(backbone, spec)
-    for name in names:
+    for name in closest_seen_embodiments(backbone, spec):
         seen = backbone.embodiments[name]
         for task in [task for task in backbone.tasks if task.split("-")[0] == name] or [None]:
             model = model_for_new_slot(
