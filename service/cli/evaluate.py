@@ -1,7 +1,8 @@
 """Evaluate an adapter on its task's 20 evaluation initial states: return and normalized score.
 
 `--seen-task` instead evaluates a training task with the backbone's own meta-trained slots (no
-fine-tuning): how well meta-training learned the tasks it saw, closed-loop."""
+fine-tuning): how well meta-training learned the tasks it saw, closed-loop. `--open-loop N` measures the
+action error on N expert trajectories outside the support instead of rolling out."""
 
 import json
 from dataclasses import dataclass
@@ -26,6 +27,11 @@ class Args:
     """Write the first episode as an animated GIF."""
     output: Path | None = None
     """JSON result file (a markdown table is written beside it)."""
+    open_loop: int = 0
+    """Instead of rollouts: the policy fed the states of this many of the task's trajectories outside the
+    support (best stage first), its actions against the expert's (MSE, a zero policy's MSE, correlation)."""
+    open_loop_steps: int = 200
+    """Steps compared per trajectory with --open-loop (0: all)."""
 
 
 def run(args: Args) -> int:
@@ -47,6 +53,21 @@ def run(args: Args) -> int:
         adapter = Adapter.load(args.adapter, backbone_hash=backbone.hash)
         task = adapter.metadata["task"]
         demos = demonstrations(task, tuple(adapter.metadata.get("demo_ids", range(5))))
+    if args.open_loop:
+        from dataclasses import asdict
+
+        from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
+        from metacontroller.model.policy import AdapterRuntime
+        from metacontroller.model.suite import TASKS, embodiment_spec
+
+        trajectories = unseen_trajectories(task, adapter.metadata.get("demo_ids", ()), args.open_loop)
+        if not trajectories:
+            raise SystemExit(f"{task} has no trajectories outside the support to compare with")
+        runtime = AdapterRuntime(backbone, adapter, embodiment_spec(TASKS[task].embodiment), demos)
+        error = open_loop_error(runtime, trajectories, args.open_loop_steps)
+        ids = [t.meta.index for t in trajectories]
+        print(json.dumps({"task": task, "trajectories": ids, **asdict(error)}))
+        return 0
     splits = load_splits()
     seeds = splits.eval_seeds if args.seeds == "eval" else splits.selection_seeds
     result = score(task, evaluate(backbone, adapter, task, demos, seeds, args.action_noise, args.video))

@@ -1,0 +1,53 @@
+"""Open-loop (teacher-forced) action error: a policy fed an expert trajectory's states step by step, as
+the server runs it, against the actions the expert took there.
+
+It separates the two ways imitation fails closed-loop: a large error means the policy has not learned
+the demonstrations; a small error with a low return means small errors compound once the policy's own
+actions lead it off the expert's states.
+"""
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from metacontroller.model.data.episodes import Demo
+from metacontroller.model.data.format import Trajectory
+from metacontroller.model.data.store import TaskDataset
+from metacontroller.model.policy import AdapterRuntime
+
+
+@dataclass(frozen=True)
+class OpenLoopError:
+    steps: int
+    """Steps compared, over all trajectories."""
+    mse: float
+    """Mean over steps and actuators of (policy - expert)^2, in control units."""
+    zero_mse: float
+    """The same for a policy that always outputs 0 (the scale to read `mse` against)."""
+    correlation: float
+    """Pearson correlation of the policy's and the expert's controls."""
+
+
+def open_loop_error(runtime: AdapterRuntime, trajectories: Sequence[Demo], steps: int = 0) -> OpenLoopError:
+    """Each trajectory gets a fresh policy (empty history); `steps` > 0 compares only its first steps."""
+    if not trajectories:
+        raise ValueError("open-loop error needs at least one trajectory")
+    predicted, expert = [], []
+    for trajectory in trajectories:
+        policy = runtime.new_policy()
+        length = min(steps, len(trajectory.action)) if steps else len(trajectory.action)
+        for t in range(length):
+            predicted.append(policy.act(trajectory.qpos[t], trajectory.qvel[t], trajectory.extras[t]))
+        expert.append(np.asarray(trajectory.action[:length], dtype=np.float64))
+    ours, theirs = np.asarray(predicted, dtype=np.float64), np.concatenate(expert)
+    return OpenLoopError(steps=len(theirs), mse=float(((ours - theirs) ** 2).mean()),
+                         zero_mse=float((theirs**2).mean()),
+                         correlation=float(np.corrcoef(ours.ravel(), theirs.ravel())[0, 1]))  # fmt: skip
+
+
+def unseen_trajectories(task: str, support_ids: Sequence[int], count: int) -> list[Trajectory]:
+    """Up to `count` of the task's trajectories outside the support, best expert stage first."""
+    dataset = TaskDataset(task)
+    metas = [m for m in dataset.metas() if m.index not in set(support_ids)]
+    return [dataset[m.index] for m in sorted(metas, key=lambda m: (-m.stage, m.index))[:count]]

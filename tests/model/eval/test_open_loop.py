@@ -1,0 +1,37 @@
+import numpy as np
+import pytest
+from support.demos import rollout_demos
+
+from metacontroller.model.eval.open_loop import open_loop_error
+from metacontroller.model.nn.config import ModelConfig
+from metacontroller.model.policy import AdapterRuntime
+from metacontroller.model.train.finetune import FinetuneConfig, finetune
+from metacontroller.model.weights import Backbone
+
+
+@pytest.fixture(scope="module")
+def runtime_and_demos():
+    config = ModelConfig(hidden=32, heads=2, blocks=1, lora_rank=4, dropout=0.0, drop_path=0.0,
+                         n_embodiment_slots=1, n_task_slots=1)  # fmt: skip
+    backbone = Backbone.random(config)
+    env, demos = rollout_demos("pendulum-swingup", count=3, steps=20)
+    adapter = finetune(backbone, env.spec, demos[:2], env.name, FinetuneConfig(steps=1, batch_size=1))
+    return AdapterRuntime(backbone, adapter, env.spec, demos[:2]), demos
+
+
+def test_open_loop_error_restarts_the_policy_for_every_trajectory(runtime_and_demos):
+    runtime, demos = runtime_and_demos
+    once = open_loop_error(runtime, [demos[2]])
+    twice = open_loop_error(runtime, [demos[2], demos[2]])  # a history kept across them would differ
+    assert twice.steps == 2 * once.steps == 40
+    assert twice.mse == pytest.approx(once.mse) and twice.correlation == pytest.approx(once.correlation)
+
+
+def test_open_loop_error_compares_the_first_steps_against_the_expert_scale(runtime_and_demos):
+    runtime, demos = runtime_and_demos
+    error = open_loop_error(runtime, demos[1:], steps=5)
+    expert = np.concatenate([d.action[:5] for d in demos[1:]])
+    assert error.steps == 10 and error.zero_mse == pytest.approx(float((expert**2).mean()))
+    assert error.mse > 0 and -1 <= error.correlation <= 1
+    with pytest.raises(ValueError, match="at least one trajectory"):
+        open_loop_error(runtime, [])
