@@ -42,6 +42,9 @@ def run(args: Args) -> int:
 
     if (args.adapter is None) == (args.seen_task is None):
         raise SystemExit("give exactly one of --adapter and --seen-task")
+    if args.open_loop < 0 or args.open_loop_steps < 0:
+        raise SystemExit(f"--open-loop ({args.open_loop}) and --open-loop-steps ({args.open_loop_steps}) "
+                         "must be >= 0")  # fmt: skip
     backbone = load_backbone(args.backbone)
     if args.seen_task is not None:
         try:
