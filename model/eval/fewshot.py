@@ -34,11 +34,15 @@ def demonstrations(task: str, ids: tuple[int, ...]) -> list[Trajectory]:
     return [dataset[i] for i in ids]
 
 
+def task_runtime(backbone: Backbone, adapter: Adapter, task: str, demos: list[Trajectory]) -> AdapterRuntime:
+    """The serving runtime of an adapter on a suite task's robot, with `demos` as its support."""
+    return AdapterRuntime(backbone, adapter, embodiment_spec(TASKS[task].embodiment), demos)
+
+
 def evaluate(backbone: Backbone, adapter: Adapter, task: str, demos: list[Trajectory], seeds,
              action_noise: float = 0.0, video=None) -> Rollouts:  # fmt: skip
-    spec = embodiment_spec(TASKS[task].embodiment)
-    runtime = AdapterRuntime(backbone, adapter, spec, demos)
-    return rollout(task, runtime.new_policy(), seeds, action_noise=action_noise, video=video)
+    policy = task_runtime(backbone, adapter, task, demos).new_policy()
+    return rollout(task, policy, seeds, action_noise=action_noise, video=video)
 
 
 def seen_task_adapter(

@@ -48,6 +48,6 @@ def open_loop_error(runtime: AdapterRuntime, trajectories: Sequence[Demo], steps
 
 def unseen_trajectories(task: str, support_ids: Sequence[int], count: int) -> list[Trajectory]:
     """Up to `count` of the task's trajectories outside the support, best expert stage first."""
-    dataset = TaskDataset(task)
-    metas = [m for m in dataset.metas() if m.index not in set(support_ids)]
+    dataset, support = TaskDataset(task), set(support_ids)
+    metas = [m for m in dataset.metas() if m.index not in support]
     return [dataset[m.index] for m in sorted(metas, key=lambda m: (-m.stage, m.index))[:count]]

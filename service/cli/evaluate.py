@@ -59,14 +59,13 @@ def run(args: Args) -> int:
     if args.open_loop:
         from dataclasses import asdict
 
+        from metacontroller.model.eval.fewshot import task_runtime
         from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
-        from metacontroller.model.policy import AdapterRuntime
-        from metacontroller.model.suite import TASKS, embodiment_spec
 
         trajectories = unseen_trajectories(task, adapter.metadata.get("demo_ids", ()), args.open_loop)
         if not trajectories:
             raise SystemExit(f"{task} has no trajectories outside the support to compare with")
-        runtime = AdapterRuntime(backbone, adapter, embodiment_spec(TASKS[task].embodiment), demos)
+        runtime = task_runtime(backbone, adapter, task, demos)
         error = open_loop_error(runtime, trajectories, args.open_loop_steps)
         ids = [t.meta.index for t in trajectories]
         print(json.dumps({"task": task, "trajectories": ids, **asdict(error)}))
