@@ -82,10 +82,10 @@ class SacExpert:
 
     def __init__(self, env: TaskEnv, stage: int = TOP_STAGE, root: Path | None = None) -> None:
         path = policy_path(env.name, root)
-        if not path.exists():
+        meta = read_policy_meta(env.name, root)
+        if meta is None:
             raise FileNotFoundError(f"no SAC policy for {env.name} at {path}; train and export one first")
         with safe_open(str(path), "pt") as f:
-            meta = json.loads(f.metadata()["meta"])
             prefix = f"stage{stage}."
             names = [k for k in f.keys() if k.startswith(prefix)]  # noqa: SIM118 (safe_open is no dict)
             state = {k[len(prefix):]: f.get_tensor(k).float() for k in names}
