@@ -27,8 +27,9 @@ from metacontroller.model.weights import Backbone
 
 @dataclass(frozen=True)
 class FinetuneConfig:
-    steps: int = 300
-    """Optimizer steps."""
+    steps: int = 1200
+    """Optimizer steps. 300 underfit 5 demos badly: on the hopper tasks 1,200 steps scored 2-3.5x higher for
+    every method (README, few-shot budget), ~9 minutes of one CPU thread here."""
     learning_rate: float = 1e-3
     """AdamW learning rate of the adapter parameters."""
     lora_rank: int | None = None

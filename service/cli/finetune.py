@@ -15,10 +15,10 @@ class Args:
     """Demonstrations to learn from (the committed 5- and 3-shot subsets)."""
     backbone: str = "shipped"
     """`shipped`, `random` or a backbone directory."""
-    steps: int = 300
+    steps: int = 1200
     learning_rate: float = 1e-3
     batch_size: int = 8
-    select_every: int = 100
+    select_every: int = 300
     """Score a snapshot on the selection states every this many steps (0: keep the last)."""
     output: Path | None = None
     """Adapter file (default: results/adapters/<task>-<shots>shot.safetensors)."""
