@@ -62,7 +62,7 @@ def run(args: Args) -> int:
         from metacontroller.model.eval.fewshot import task_runtime
         from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
 
-        trajectories = unseen_trajectories(task, adapter.metadata.get("demo_ids", ()), args.open_loop)
+        trajectories = unseen_trajectories(task, [d.meta.index for d in demos], args.open_loop)
         if not trajectories:
             raise SystemExit(f"{task} has no trajectories outside the support to compare with")
         runtime = task_runtime(backbone, adapter, task, demos)
