@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from metacontroller.model.atomic import write_atomically
+from metacontroller.model.data.episodes import EpisodeShape
 from metacontroller.model.data.splits import load_splits
 from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.errors import InvalidInputError
@@ -29,7 +30,7 @@ from metacontroller.model.eval.baselines.metamorph import FinetuneMode, finetune
 from metacontroller.model.eval.fewshot import demo_ids, demonstrations, evaluate, finetune_on_task, score
 from metacontroller.model.eval.rollout import Controller, Rollouts, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
-from metacontroller.model.train.finetune import FinetuneConfig
+from metacontroller.model.train.finetune import SUPPORT_WINDOWS, FinetuneConfig
 from metacontroller.model.train.loop import FitConfig
 from metacontroller.model.train.metamorph import MetaMorphCheckpoint
 from metacontroller.model.weights import Backbone, load_backbone
@@ -78,7 +79,8 @@ class TableConfig:
     steps: int = 300
     """Optimizer steps of every method's few-shot training (ours and MetaMorph fine-tuning, FS-DT)."""
     batch_size: int = 8
-    """Rows per step, every method (the same sampler as our fine-tuning)."""
+    """Rows per step of the baselines, each of S support + Q query windows (`EpisodeShape`). Ours trains on
+    as many query windows per step (8 x 4 = 32), matched against one shared support set."""
     learning_rate: float = 1e-3
     """Ours (adapter) and FS-DT (from scratch)."""
     metamorph_learning_rate: float = 3e-4
@@ -164,6 +166,11 @@ class _Sources:
         return ""
 
 
+def _query_windows(config: TableConfig) -> int:
+    """Ours' query windows per step: as many as the baselines' rows hold."""
+    return config.batch_size * EpisodeShape().query
+
+
 def _settings(config: TableConfig, method: str, task: str, weights: str,
               seeds: tuple[int, ...]) -> dict[str, Any]:
     """Everything a training run's result depends on, but its seed: cached runs are reused only when this
@@ -176,7 +183,8 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
                 "steps": config.steps, "batch_size": config.batch_size, "select_every": config.select_every,
                 "eval_seeds": list(seeds), "weights": weights}  # fmt: skip
     if method == "ours":
-        settings["learning_rate"] = config.learning_rate
+        settings.update(learning_rate=config.learning_rate, query_windows=_query_windows(config),
+                        support_windows=SUPPORT_WINDOWS)  # fmt: skip
     elif method == "fsdt":
         settings.update(learning_rate=config.learning_rate, model=asdict(FSDTConfig()))
     else:
@@ -199,7 +207,7 @@ def _train_and_evaluate(method: str, task: str, config: TableConfig, sources: _S
     if method == "ours":
         backbone = sources.backbone
         finetune_config = FinetuneConfig(steps=config.steps, learning_rate=config.learning_rate,
-                                         batch_size=config.batch_size, seed=config.seed,
+                                         batch_size=_query_windows(config), seed=config.seed,
                                          select_every=config.select_every)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")

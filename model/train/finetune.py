@@ -4,6 +4,11 @@ Everything shared is frozen. The new slots start as copies of a seen (embodiment
 automatically: among the seen robots with the closest token layout (same token kinds; else the longest
 common kind prefix, with p_s^E interpolated to the new token count), the task whose slots best predict the
 demos' actions. Support and query windows come from disjoint demonstrations.
+
+A step is one row: `batch_size` query windows all matched against one shared set of support windows, the
+row exactly as wide as the robot's tokens. The same query windows in 8 rows of 4 support + 4 query windows
+(meta-training's episodes) cost 1.8x the time per step at the same loss per step (hopper-stand, bf16, one
+thread: 449 -> 250 ms), since f_s and f_m run over 4 support windows per step instead of 32.
 """
 
 import time
@@ -24,18 +29,21 @@ from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.loop import FitConfig, fit
 from metacontroller.model.weights import Backbone
 
+SUPPORT_WINDOWS = 4
+"""Support windows per fine-tuning step, shared by all its query windows."""
+
 
 @dataclass(frozen=True)
 class FinetuneConfig:
     steps: int = 1200
     """Optimizer steps. 300 underfit 5 demos badly: on the hopper tasks 1,200 steps scored 2-3.5x higher for
-    every method (README, few-shot budget), ~9 minutes of one CPU thread here."""
+    every method (README, few-shot budget). ~5 minutes of one CPU thread here with selection every 300."""
     learning_rate: float = 1e-3
     """AdamW learning rate of the adapter parameters."""
     lora_rank: int | None = None
     """Must equal the backbone's rank (slots are shaped by it); None takes the backbone's."""
-    batch_size: int = 8
-    """Episodes per step (before packing small robots along the joint axis)."""
+    batch_size: int = 32
+    """Query windows per step (matched against one shared set of `SUPPORT_WINDOWS` support windows)."""
     seed: int = 0
     event_every: int = 10
     """Report progress every this many steps."""
@@ -125,11 +133,11 @@ def finetune(
         )
     started = time.perf_counter()
     data = tokenize(spec, demos)
-    shape = EpisodeShape(history=backbone.config.history)
-    B = config.batch_size
+    shape = EpisodeShape(support=SUPPORT_WINDOWS, query=config.batch_size, history=backbone.config.history,
+                         pack_tokens=spec.num_tokens)  # fmt: skip
 
     def sample(rng: np.random.Generator) -> EpisodeBatch:
-        return sample_episodes([data] * B, [0] * B, [0] * B, shape, rng)
+        return sample_episodes([data], [0], [0], shape, rng)
 
     probe = np.random.default_rng(config.seed + 1)  # fixed windows: every candidate sees the same ones
     model, source, candidate_losses = starting_model(backbone, spec, [sample(probe) for _ in range(2)])
@@ -148,7 +156,7 @@ def finetune(
         }
         return Adapter(tensors=extract_adapter(model, 0, 0), metadata=metadata)
 
-    fit_config = FitConfig(steps=config.steps, batch_size=B, learning_rate=config.learning_rate,
+    fit_config = FitConfig(steps=config.steps, batch_size=1, learning_rate=config.learning_rate,
                            select_every=config.select_every, seed=config.seed, event_every=config.event_every,
                            bf16=config.bf16)  # fmt: skip
     metrics = fit(model, trainable, sample, lambda batch: model(batch)[0], fit_config,

@@ -17,7 +17,8 @@ class Args:
     """`shipped`, `random` or a backbone directory."""
     steps: int = 1200
     learning_rate: float = 1e-3
-    batch_size: int = 8
+    batch_size: int = 32
+    """Query windows per step."""
     select_every: int = 300
     """Score a snapshot on the selection states every this many steps (0: keep the last)."""
     output: Path | None = None

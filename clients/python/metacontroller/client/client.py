@@ -147,7 +147,8 @@ class Client:
 
     def finetune(self, embodiment_id: str, demonstrations_id: str, task: str | None = None,
                  **hyperparameters: Any) -> Job:  # fmt: skip
-        """Start a job (hyperparameters: steps, learning_rate, lora_rank, batch_size)."""
+        """Start a job. Hyperparameters: steps, learning_rate, lora_rank, batch_size (query windows per
+        step)."""
         body = {"embodiment_id": embodiment_id, "demonstrations_id": demonstrations_id, "task": task,
                 "hyperparameters": hyperparameters}  # fmt: skip
         return Job(self, self._post("/v1/finetune/jobs", json=body))
