@@ -76,7 +76,7 @@ class TableConfig:
     """The meta-trained MetaMorph model: the committed one, or RUN_DIR/model of `metacontroller metamorph`."""
     metamorph_mode: FinetuneMode = "full"
     """MetaMorph fine-tuning: every parameter (`full`) or only the parts outside the transformer (`head`)."""
-    steps: int = 300
+    steps: int = 1200
     """Optimizer steps of every method's few-shot training (ours and MetaMorph fine-tuning, FS-DT)."""
     batch_size: int = 8
     """Rows per step of the baselines, each of S support + Q query windows (`EpisodeShape`). Ours trains on
@@ -85,7 +85,7 @@ class TableConfig:
     """Ours (adapter) and FS-DT (from scratch)."""
     metamorph_learning_rate: float = 3e-4
     """MetaMorph fine-tuning (lower: every pre-trained weight moves)."""
-    select_every: int = 100
+    select_every: int = 300
     """Score a snapshot on the selection states every this many steps and keep the best (0: the last)."""
     eval_episodes: int = 0
     """Evaluate on the first this many evaluation states only (0: all 20; for smoke tests)."""
