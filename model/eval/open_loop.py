@@ -3,9 +3,12 @@ the server runs it, against the actions the expert took there.
 
 It separates the two ways imitation fails closed-loop: a large error means the policy has not learned
 the demonstrations; a small error with a low return means small errors compound once the policy's own
-actions lead it off the expert's states.
+actions lead it off the expert's states. The same comparison with the support's actions negated tells
+whether the policy imitates its demonstrations at all: one that reads the actions from its support follows
+the negated ones, one that has memorized the task does not change.
 """
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -51,3 +54,9 @@ def unseen_trajectories(task: str, support_ids: Sequence[int], count: int) -> li
     dataset, support = TaskDataset(task), set(support_ids)
     metas = [m for m in dataset.metas() if m.index not in support]
     return [dataset[m.index] for m in sorted(metas, key=lambda m: (-m.stage, m.index))[:count]]
+
+
+def negated_actions(demos: Sequence[Trajectory]) -> list[Trajectory]:
+    """Copies of the trajectories with every control negated (token actions are linear in the controls, so
+    they are negated too)."""
+    return [dataclasses.replace(d, action=-d.action) for d in demos]

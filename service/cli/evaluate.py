@@ -29,7 +29,8 @@ class Args:
     """JSON result file (a markdown table is written beside it)."""
     open_loop: int = 0
     """Instead of rollouts: the policy fed the states of this many of the task's trajectories outside the
-    support (best stage first), its actions against the expert's (MSE, a zero policy's MSE, correlation)."""
+    support (best stage first), its actions against the expert's (MSE, a zero policy's MSE, correlation), and
+    the MSE once more with the support's actions negated (unchanged: the policy ignores its demos)."""
     open_loop_steps: int = 200
     """Steps compared per trajectory with --open-loop (0: all)."""
 
@@ -60,15 +61,18 @@ def run(args: Args) -> int:
         from dataclasses import asdict
 
         from metacontroller.model.eval.fewshot import task_runtime
-        from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
+        from metacontroller.model.eval.open_loop import negated_actions, open_loop_error, unseen_trajectories
 
         trajectories = unseen_trajectories(task, [d.meta.index for d in demos], args.open_loop)
         if not trajectories:
             raise SystemExit(f"{task} has no trajectories outside the support to compare with")
         runtime = task_runtime(backbone, adapter, task, demos)
         error = open_loop_error(runtime, trajectories, args.open_loop_steps)
+        negated = task_runtime(backbone, adapter, task, negated_actions(demos))
+        negated_mse = open_loop_error(negated, trajectories, args.open_loop_steps).mse
         ids = [t.meta.index for t in trajectories]
-        print(json.dumps({"task": task, "trajectories": ids, **asdict(error)}))
+        report = {"task": task, "trajectories": ids, **asdict(error), "negated_support_mse": negated_mse}
+        print(json.dumps(report))
         return 0
     splits = load_splits()
     seeds = splits.eval_seeds if args.seeds == "eval" else splits.selection_seeds

@@ -1,22 +1,39 @@
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 from support.demos import rollout_demos
 
-from metacontroller.model.eval.open_loop import open_loop_error
+from metacontroller.model.embodiment import ActionCodec
+from metacontroller.model.eval.open_loop import negated_actions, open_loop_error
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.policy import AdapterRuntime
 from metacontroller.model.train.finetune import FinetuneConfig, finetune
 from metacontroller.model.weights import Backbone
 
 
+@dataclass(frozen=True)
+class Demo:
+    qpos: np.ndarray
+    qvel: np.ndarray
+    extras: np.ndarray
+    action: np.ndarray
+
+
 @pytest.fixture(scope="module")
-def runtime_and_demos():
+def tuned():
     config = ModelConfig(hidden=32, heads=2, blocks=1, lora_rank=4, dropout=0.0, drop_path=0.0,
                          n_embodiment_slots=1, n_task_slots=1)  # fmt: skip
     backbone = Backbone.random(config)
     env, demos = rollout_demos("pendulum-swingup", count=3, steps=20)
     adapter = finetune(backbone, env.spec, demos[:2], env.name, FinetuneConfig(steps=1, batch_size=1))
-    return AdapterRuntime(backbone, adapter, env.spec, demos[:2]), demos
+    return backbone, adapter, env.spec, demos
+
+
+@pytest.fixture(scope="module")
+def runtime_and_demos(tuned):
+    backbone, adapter, spec, demos = tuned
+    return AdapterRuntime(backbone, adapter, spec, demos[:2]), demos
 
 
 def test_open_loop_error_restarts_the_policy_for_every_trajectory(runtime_and_demos):
@@ -35,3 +52,15 @@ def test_open_loop_error_compares_the_first_steps_against_the_expert_scale(runti
     assert error.mse > 0 and -1 <= error.correlation <= 1
     with pytest.raises(ValueError, match="at least one trajectory"):
         open_loop_error(runtime, [])
+
+
+def test_negated_support_negates_the_token_actions_and_changes_what_a_random_backbone_does(tuned):
+    backbone, adapter, spec, demos = tuned
+    negated = negated_actions([Demo(d.qpos, d.qvel, d.extras, d.action) for d in demos[:2]])
+    codec = ActionCodec(spec)
+    for original, flipped in zip(demos[:2], negated, strict=True):
+        assert np.array_equal(flipped.qpos, original.qpos) and np.array_equal(flipped.qvel, original.qvel)
+        assert np.allclose(codec.encode(flipped.action), -codec.encode(original.action))
+    runtime = AdapterRuntime(backbone, adapter, spec, demos[:2])
+    flipped = AdapterRuntime(backbone, adapter, spec, negated)
+    assert open_loop_error(flipped, [demos[2]]).mse != pytest.approx(open_loop_error(runtime, [demos[2]]).mse)
