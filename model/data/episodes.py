@@ -10,6 +10,7 @@ Sampling needs only numpy and torch (a GPU machine without MuJoCo can meta-train
 only `tokenize` needs the embodiment's model, so it imports it when called.
 """
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
@@ -176,3 +177,18 @@ def sample_episodes(
         query_actions=torch.from_numpy(q_actions),
         query_valid=torch.ones(B, Q, T, dtype=torch.bool),
     )
+
+
+def negate_actions(batch: EpisodeBatch, probability: float, rng: np.random.Generator) -> EpisodeBatch:
+    """Negate each token's actions, in the support and the query of its row alike, with `probability`.
+
+    A negated token's query actions then follow from its support actions only, not from the states: a
+    meta-training augmentation that keeps the task slots from memorizing each task's state -> action map
+    and leaving the matching unused. With probability 0 the batch and `rng` are left as they are.
+    """
+    if probability <= 0.0:
+        return batch
+    flip = torch.from_numpy(rng.random(tuple(batch.kind.shape)) < probability)  # (B, J)
+    signs = 1.0 - 2.0 * flip.to(batch.support_actions.dtype)[:, None, None, :]
+    return dataclasses.replace(batch, support_actions=batch.support_actions * signs,
+                               query_actions=batch.query_actions * signs)  # fmt: skip

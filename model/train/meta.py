@@ -23,7 +23,7 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
 from metacontroller.model.atomic import write_atomically
-from metacontroller.model.data.episodes import EpisodeShape, TokenizedTask, sample_episodes
+from metacontroller.model.data.episodes import EpisodeShape, TokenizedTask, negate_actions, sample_episodes
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
 from metacontroller.model.weights import Backbone, SeenEmbodiment
@@ -58,6 +58,10 @@ class TrainConfig:
     support: int = 4
     query: int = 4
     pack_tokens: int = 10
+    negate_actions: float = 0.0
+    """Probability that a token's actions are negated in an episode's support and query alike, so that they
+    can be read only from the support (`episodes.negate_actions`). Backbone v2, trained without it, ignores
+    its support: negated demo actions leave its predictions unchanged (README)."""
     tasks: tuple[str, ...] = ()
     """Training tasks to use (default: every training task that has data)."""
     datasets: Path | None = None
@@ -311,7 +315,8 @@ def train(config: TrainConfig) -> Backbone:
         lr = learning_rate(step, config)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        batch = data.sample(config.batch_size, shape, rng).to(device)
+        batch = data.sample(config.batch_size, shape, rng)
+        batch = negate_actions(batch, config.negate_actions, rng).to(device)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
             loss, _ = trained(batch)
         optimizer.zero_grad(set_to_none=True)
