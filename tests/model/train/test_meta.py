@@ -38,7 +38,7 @@ def test_schedule_warms_up_then_decays_to_zero():
 
 
 def test_train_exports_a_loadable_backbone_and_resumes(tmp_path, datasets):
-    backbone = train(tiny(tmp_path, datasets, export=tmp_path / "export"))
+    backbone = train(tiny(tmp_path, datasets, export=tmp_path / "export", negate_actions=0.5))
     assert sorted(backbone.tasks) == sorted(TASKS) and set(backbone.embodiments) == {
         "pendulum",
         "cartpole",
@@ -46,6 +46,7 @@ def test_train_exports_a_loadable_backbone_and_resumes(tmp_path, datasets):
     }
     loaded = Backbone.load(tmp_path / "export")
     assert loaded.hash == backbone.hash and loaded.info["dataset_hash"].startswith("sha256-")
+    assert loaded.info["train_config"]["negate_actions"] == "0.5"
     rows = list(csv.DictReader((tmp_path / "run" / "metrics.csv").open()))
     assert [int(r["step"]) for r in rows] == [2, 4]
     # A second run with more steps resumes from the checkpoint instead of starting over.
