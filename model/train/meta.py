@@ -58,10 +58,11 @@ class TrainConfig:
     support: int = 4
     query: int = 4
     pack_tokens: int = 10
-    negate_actions: float = 0.5
+    negate_actions: float = 0.0
     """Probability that a token's actions are negated in an episode's support and query alike, so that they
-    can be read only from the support (`episodes.negate_actions`; 0: off). Backbone v2, trained without it,
-    ignores its support: negated demo actions leave its predictions unchanged (README)."""
+    can be read only from the support (`episodes.negate_actions`). Backbone v2, trained without it, ignores
+    its support; with 0.5 the model follows its support but scored lower few-shot on the hopper tasks
+    (README), so it is off by default."""
     tasks: tuple[str, ...] = ()
     """Training tasks to use (default: every training task that has data)."""
     datasets: Path | None = None

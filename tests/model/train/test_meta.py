@@ -38,7 +38,7 @@ def test_schedule_warms_up_then_decays_to_zero():
 
 
 def test_train_exports_a_loadable_backbone_and_resumes(tmp_path, datasets):
-    backbone = train(tiny(tmp_path, datasets, export=tmp_path / "export"))
+    backbone = train(tiny(tmp_path, datasets, export=tmp_path / "export", negate_actions=0.5))
     assert sorted(backbone.tasks) == sorted(TASKS) and set(backbone.embodiments) == {
         "pendulum",
         "cartpole",
