@@ -37,7 +37,8 @@ SUPPORT_WINDOWS = 4
 class FinetuneConfig:
     steps: int = 1200
     """Optimizer steps. 300 underfit 5 demos badly: on the hopper tasks 1,200 steps scored 2-3.5x higher for
-    every method (README, few-shot budget). ~5 minutes of one CPU thread here with selection every 300."""
+    every method (README, few-shot budget). A table cell (selection every 300, then evaluation) took ~9
+    minutes of one CPU thread here beside other jobs."""
     learning_rate: float = 1e-3
     """AdamW learning rate of the adapter parameters."""
     lora_rank: int | None = None
