@@ -42,11 +42,18 @@ def _pole_up(r: Readings, ctrl: np.ndarray, pm: PlanningModel) -> np.ndarray:
     return 0.2 * (1 + r["zaxis:pole"][..., 2]) / 2
 
 
+def _roll_over(r: Readings, ctrl: np.ndarray, pm: PlanningModel) -> np.ndarray:
+    """Cheetah legs_up: the true upside-down term is zero until the torso is past vertical, so no rollout from
+    a standing cheetah sees any reward; slope toward turning over."""
+    return 0.3 * (1 - r["zaxis:torso"][..., 2]) / 2
+
+
 SHAPING: dict[str, RewardFn] = {
     "ball_in_cup-catch": _distance("site:target", "pos:ball", 1.0),
     "cartpole-balance": _cart_drift,
     "cartpole-swingup": _cart_drift,
     "cartpole_two-poles": _cart_drift,
+    "cheetah-legs_up": _roll_over,
     "hopper-hop": _hopper(1.0),
     "hopper-hop_backwards": _hopper(-1.0),
     "hopper-stand": _hopper(0.0),
