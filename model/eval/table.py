@@ -195,6 +195,7 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
 def _train_and_evaluate(method: str, task: str, config: TableConfig, sources: _Sources,
                         seeds: tuple[int, ...], cell_dir: Path,
                         on_event: Callable[[dict[str, Any]], None]) -> tuple[Rollouts, dict]:
+    torch.manual_seed(config.seed)  # new weights come from torch's global generator, not the last cell's
     ids = demo_ids(config.shots)
     demos = demonstrations(task, ids)
     spec = embodiment_spec(TASKS[task].embodiment)

@@ -140,6 +140,7 @@ def finetune(
     def sample(rng: np.random.Generator) -> EpisodeBatch:
         return sample_episodes([data], [0], [0], shape, rng)
 
+    torch.manual_seed(config.seed)  # fresh slots are drawn from torch's global generator
     probe = np.random.default_rng(config.seed + 1)  # fixed windows: every candidate sees the same ones
     model, source, candidate_losses = starting_model(backbone, spec, [sample(probe) for _ in range(2)])
     trainable = freeze_shared(model)

@@ -103,6 +103,9 @@ def fit(
         log.info("resumed %s at step %d", checkpoint, step)
     # A resumed run continues with fresh but reproducible batches: the seed mixes in the step.
     rng = np.random.default_rng([config.seed, step])
+    # Dropout draws from torch's global generator: seeded here, a run no longer depends on what ran before it
+    # in the process (two table cells with identical settings, one after other cells, scored 45.7 and 62.7).
+    torch.manual_seed(config.seed * 1_000_003 + step)
     losses: list[float] = []
     curve: list[tuple[int, float]] = []
     best: tuple[float, int, list[torch.Tensor]] | None = None

@@ -7,6 +7,7 @@ from support.demos import rollout_demos
 
 from metacontroller.model.errors import AdapterMismatchError, InvalidDataError, InvalidInputError
 from metacontroller.model.nn.adapters import adaptive_parameters
+from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.policy import AdapterRuntime
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.finetune import FinetuneConfig, finetune
@@ -107,3 +108,17 @@ def test_selection_keeps_the_best_snapshot_and_records_the_curve(tiny_backbone):
     adapter = finetune(tiny_backbone, env.spec, demos, env.name, config, select=lambda a: next(scores))
     metrics = adapter.metadata["metrics"]
     assert metrics["selected_step"] == 2 and metrics["curve"] == [(1, 1.0), (2, 5.0), (3, 2.0)]
+
+
+def test_finetune_repeats_exactly_whatever_ran_before_it():
+    # Dropout on: its draws come from torch's global generator, which other work in the process moves.
+    config = ModelConfig(hidden=32, heads=2, blocks=1, lora_rank=4, dropout=0.3, drop_path=0.1,
+                         n_embodiment_slots=2, n_task_slots=2)  # fmt: skip
+    backbone = Backbone.random(config)
+    env, demos = rollout_demos("pendulum-swingup", count=2, steps=30)
+    first = finetune(backbone, env.spec, demos, env.name, FinetuneConfig(steps=4, batch_size=2, bf16=False))
+    torch.rand(1000)
+    second = finetune(backbone, env.spec, demos, env.name, FinetuneConfig(steps=4, batch_size=2, bf16=False))
+    assert first.tensors.keys() == second.tensors.keys()
+    for name, tensor in first.tensors.items():
+        assert torch.equal(tensor, second.tensors[name]), name
