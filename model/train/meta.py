@@ -63,6 +63,10 @@ class TrainConfig:
     can be read only from the support (`episodes.negate_actions`). Backbone v2, trained without it, ignores
     its support; with 0.5 the model follows its support but scored lower few-shot on the hopper tasks
     (README), so it is off by default."""
+    any_task: float = 0.0
+    """Probability that an episode runs on its embodiment's task-agnostic f_m slot (`ANY_TASK`, e.g.
+    `walker-*`) instead of its task's: there the task can be read only from the support, as for a held-out
+    task. Fine-tuning a new task of a similar robot may start from that slot. 0: no such slots."""
     tasks: tuple[str, ...] = ()
     """Training tasks to use (default: every training task that has data)."""
     datasets: Path | None = None
@@ -88,9 +92,15 @@ class TrainConfig:
     """Export the backbone in float16 (half the size; serving upcasts)."""
 
     def model_config(self, n_embodiments: int, n_tasks: int) -> ModelConfig:
+        if self.any_task > 0.0:
+            n_tasks += n_embodiments  # one task-agnostic slot per embodiment, after the tasks' own
         return ModelConfig(hidden=self.hidden, heads=self.heads, blocks=self.blocks, lora_rank=self.lora_rank,
                            dropout=self.dropout, drop_path=self.drop_path,
                            n_embodiment_slots=n_embodiments, n_task_slots=n_tasks)  # fmt: skip
+
+
+ANY_TASK = "*"
+"""Task part of the name of an embodiment's task-agnostic slot in `Backbone.tasks` (`walker-*`)."""
 
 
 def warmup_poly_decay(step: int, peak: float, warmup: int, total: int, power: float) -> float:
@@ -211,10 +221,17 @@ class MetaDataset:
         """The token file when one is given (no MuJoCo needed), else the datasets tokenized."""
         return cls.from_file(tokens) if tokens else cls.load(names, root)
 
-    def sample(self, batch_size: int, shape: EpisodeShape, rng: np.random.Generator):
+    def sample(self, batch_size: int, shape: EpisodeShape, rng: np.random.Generator, any_task: float = 0.0):
+        """A batch of `batch_size` rows, tasks uniform; with probability `any_task` a row runs on its
+        embodiment's task-agnostic slot (numbered after the tasks' own)."""
         picks = rng.integers(0, len(self.tasks), size=batch_size)
-        return sample_episodes([self.tasks[i] for i in picks], [self.task_embodiment[i] for i in picks],
-                               list(picks), shape, rng)  # fmt: skip
+        embodiments = [self.task_embodiment[i] for i in picks]
+        slots = [int(i) for i in picks]
+        if any_task > 0.0:
+            agnostic = rng.random(batch_size) < any_task
+            slots = [len(self.tasks) + e if a else i
+                     for i, e, a in zip(slots, embodiments, agnostic, strict=True)]  # fmt: skip
+        return sample_episodes([self.tasks[i] for i in picks], embodiments, slots, shape, rng)
 
     def backbone(self, model: MetaController, config: ModelConfig, info: dict) -> Backbone:
         seen = {
@@ -226,6 +243,9 @@ class MetaDataset:
             for i, e in enumerate(self.embodiment_names)
         }
         tasks = {n: i for i, n in enumerate(self.task_names)}
+        if config.n_task_slots > len(self.task_names):
+            first = len(self.task_names)
+            tasks |= {f"{e}-{ANY_TASK}": first + i for i, e in enumerate(self.embodiment_names)}
         return Backbone(model=model, config=config, hash="", embodiments=seen, tasks=tasks, info=info)
 
 
@@ -243,6 +263,10 @@ def _initialize_from(model: MetaController, backbone: Backbone, data: MetaDatase
                      if e in backbone.embodiments},
         "task": {i: backbone.tasks[t] for i, t in enumerate(data.task_names) if t in backbone.tasks},
     }  # fmt: skip
+    agnostic = model.config.n_task_slots > len(data.task_names)
+    for i, e in enumerate(data.embodiment_names) if agnostic else ():
+        if f"{e}-{ANY_TASK}" in backbone.tasks:
+            slots["task"][len(data.task_names) + i] = backbone.tasks[f"{e}-{ANY_TASK}"]
     kinds = adaptive_parameters(model)
     for name, param in model.named_parameters():
         if name not in kinds:
@@ -316,7 +340,7 @@ def train(config: TrainConfig) -> Backbone:
         lr = learning_rate(step, config)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        batch = data.sample(config.batch_size, shape, rng)
+        batch = data.sample(config.batch_size, shape, rng, config.any_task)
         batch = negate_actions(batch, config.negate_actions, rng).to(device)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
             loss, _ = trained(batch)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from support.demos import write_dataset
 
+from metacontroller.model.data.episodes import EpisodeShape
 from metacontroller.model.train.meta import TrainConfig, learning_rate, train
 from metacontroller.model.weights import Backbone
 
@@ -105,6 +106,31 @@ def test_init_matches_slots_by_name_when_the_task_set_grows(tmp_path, datasets):
         elif kinds[name] == "task":
             for task in TASKS[:2]:
                 assert torch.equal(param[grown.tasks[task]], old[name][first.tasks[task]])
+
+
+def test_task_agnostic_slots_train_and_carry_over(tmp_path, datasets):
+    import torch
+
+    from metacontroller.model.nn.adapters import adaptive_parameters
+    from metacontroller.model.train.meta import MetaDataset
+
+    data = MetaDataset.load(TASKS, datasets)
+    shape = EpisodeShape(support=1, query=1, history=10, pack_tokens=10)
+    batch = data.sample(16, shape, np.random.default_rng(0), any_task=1.0)
+    assert torch.equal(batch.task, len(TASKS) + batch.embodiment)
+
+    first = train(tiny(tmp_path, datasets, run_dir=tmp_path / "a", any_task=0.5))
+    agnostic = {f"{e}-*" for e in ("pendulum", "cartpole", "reacher")}
+    assert set(first.tasks) == set(TASKS) | agnostic and first.config.n_task_slots == len(TASKS) + 3
+    first.save(tmp_path / "first")
+    again = train(tiny(tmp_path, datasets, run_dir=tmp_path / "b", steps=0, any_task=0.5,
+                       init=tmp_path / "first"))  # fmt: skip
+    kinds = adaptive_parameters(again.model)
+    old = dict(first.model.named_parameters())
+    for name, param in again.model.named_parameters():
+        if kinds.get(name) == "task":
+            for task in agnostic:
+                assert torch.equal(param[again.tasks[task]], old[name][first.tasks[task]])
 
 
 def test_a_seen_task_runs_closed_loop_on_its_meta_trained_slots(tmp_path, datasets):
