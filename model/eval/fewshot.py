@@ -16,7 +16,7 @@ from metacontroller.model.policy import AdapterRuntime
 from metacontroller.model.suite import TASKS, embodiment_spec
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.finetune import FinetuneConfig, finetune
-from metacontroller.model.weights import Backbone
+from metacontroller.model.weights import ANY_TASK, Backbone
 
 
 def demo_ids(shots: int) -> tuple[int, ...]:
@@ -46,13 +46,18 @@ def evaluate(backbone: Backbone, adapter: Adapter, task: str, demos: list[Trajec
 
 
 def seen_task_adapter(
-    backbone: Backbone, task: str, shots: int = 5, root: Path | None = None
+    backbone: Backbone, task: str, shots: int = 5, root: Path | None = None, any_task: bool = False
 ) -> tuple[Adapter, list[Trajectory]]:
     """A training task's own meta-trained slots as an adapter, with `shots` of its best-stage trajectories
-    as support: evaluating it closed-loop measures what meta-training learned, before any fine-tuning."""
+    as support: evaluating it closed-loop measures what meta-training learned, before any fine-tuning.
+    With `any_task`, the task slot is the embodiment's task-agnostic one (`--any-task` meta-training): the
+    task then comes from the demos alone."""
     embodiment = TASKS[task].embodiment
     if task not in backbone.tasks or embodiment not in backbone.embodiments:
         raise KeyError(f"the backbone was not meta-trained on {task} (it knows {sorted(backbone.tasks)})")
+    slot_name = f"{embodiment}-{ANY_TASK}" if any_task else task
+    if slot_name not in backbone.tasks:
+        raise KeyError(f"the backbone has no task-agnostic slot {slot_name} (trained without --any-task)")
     seen = backbone.embodiments[embodiment]
     dataset = TaskDataset(task, root)
     metas = dataset.metas()
@@ -67,8 +72,9 @@ def seen_task_adapter(
         "lora_rank": backbone.config.lora_rank,
         "normalizer": seen.normalizer,
         "demo_ids": list(ids),
+        "slots": f"meta-trained slots of {embodiment} and {slot_name}",
     }
-    tensors = extract_adapter(backbone.model, seen.slot, backbone.tasks[task])
+    tensors = extract_adapter(backbone.model, seen.slot, backbone.tasks[slot_name])
     return Adapter(tensors=tensors, metadata=metadata), [dataset[i] for i in ids]
 
 

@@ -26,7 +26,7 @@ from metacontroller.model.atomic import write_atomically
 from metacontroller.model.data.episodes import EpisodeShape, TokenizedTask, negate_actions, sample_episodes
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
-from metacontroller.model.weights import Backbone, SeenEmbodiment
+from metacontroller.model.weights import ANY_TASK, Backbone, SeenEmbodiment
 
 log = logging.getLogger(__name__)
 
@@ -97,10 +97,6 @@ class TrainConfig:
         return ModelConfig(hidden=self.hidden, heads=self.heads, blocks=self.blocks, lora_rank=self.lora_rank,
                            dropout=self.dropout, drop_path=self.drop_path,
                            n_embodiment_slots=n_embodiments, n_task_slots=n_tasks)  # fmt: skip
-
-
-ANY_TASK = "*"
-"""Task part of the name of an embodiment's task-agnostic slot in `Backbone.tasks` (`walker-*`)."""
 
 
 def warmup_poly_decay(step: int, peak: float, warmup: int, total: int, power: float) -> float:

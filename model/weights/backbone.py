@@ -20,6 +20,8 @@ from metacontroller.model.nn.model import MetaController
 
 SHIPPED = Path(__file__).parent / "shipped"
 """Where the project's own meta-trained backbone is committed."""
+ANY_TASK = "*"
+"""Task part of the name of an embodiment's task-agnostic slot in `Backbone.tasks` (`walker-*`)."""
 
 
 @dataclass(frozen=True)
@@ -37,7 +39,7 @@ class Backbone:
     hash: str
     embodiments: dict[str, SeenEmbodiment] = field(default_factory=dict)
     tasks: dict[str, int] = field(default_factory=dict)
-    """Task name (EMBODIMENT-TASK) -> task slot."""
+    """Task name (EMBODIMENT-TASK) -> task slot; EMBODIMENT-* names a task-agnostic slot (see TrainConfig)."""
     info: dict[str, Any] = field(default_factory=dict)
     """Free-form provenance: dataset hash, steps trained, losses."""
 

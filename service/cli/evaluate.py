@@ -17,6 +17,9 @@ class Args:
     seen_task: str | None = None
     """Instead of --adapter: a training task of the backbone, run with its meta-trained slots and 5 of
     its best-stage trajectories as support."""
+    any_task: bool = False
+    """With --seen-task: run on the embodiment's task-agnostic slot instead of the task's (a backbone
+    meta-trained with --any-task), so the task must be read from the demos."""
     backbone: str = "shipped"
     """`shipped`, `random` or a backbone directory (must be the adapter's)."""
     seeds: Literal["eval", "selection"] = "eval"
@@ -49,7 +52,7 @@ def run(args: Args) -> int:
     backbone = load_backbone(args.backbone)
     if args.seen_task is not None:
         try:
-            adapter, demos = seen_task_adapter(backbone, args.seen_task)
+            adapter, demos = seen_task_adapter(backbone, args.seen_task, any_task=args.any_task)
         except KeyError as e:
             raise SystemExit(str(e.args[0])) from None
         task = args.seen_task
@@ -79,7 +82,7 @@ def run(args: Args) -> int:
     result = score(task, evaluate(backbone, adapter, task, demos, seeds, args.action_noise, args.video))
     report = {
         "task": task,
-        "adapter": str(args.adapter) if args.adapter else f"meta-trained slots of {task}",
+        "adapter": str(args.adapter) if args.adapter else adapter.metadata["slots"],
         "seeds": args.seeds,
         "action_noise": args.action_noise,
         "return_mean": result.returns.mean,

@@ -111,6 +111,7 @@ def test_init_matches_slots_by_name_when_the_task_set_grows(tmp_path, datasets):
 def test_task_agnostic_slots_train_and_carry_over(tmp_path, datasets):
     import torch
 
+    from metacontroller.model.eval.fewshot import seen_task_adapter
     from metacontroller.model.nn.adapters import adaptive_parameters
     from metacontroller.model.train.meta import MetaDataset
 
@@ -131,6 +132,15 @@ def test_task_agnostic_slots_train_and_carry_over(tmp_path, datasets):
         if kinds.get(name) == "task":
             for task in agnostic:
                 assert torch.equal(param[again.tasks[task]], old[name][first.tasks[task]])
+
+    # A seen task evaluated on its embodiment's task-agnostic slot, the demos saying which task it is.
+    adapter, _ = seen_task_adapter(first, "reacher-hard", shots=2, root=datasets, any_task=True)
+    for name, kind in kinds.items():
+        if kind == "task":
+            assert torch.equal(adapter.tensors[f"task.{name}"], old[name][first.tasks["reacher-*"]].detach())
+    without = train(tiny(tmp_path, datasets, run_dir=tmp_path / "c", steps=0))
+    with pytest.raises(KeyError, match="no task-agnostic slot reacher-"):
+        seen_task_adapter(without, "reacher-hard", root=datasets, any_task=True)
 
 
 def test_a_seen_task_runs_closed_loop_on_its_meta_trained_slots(tmp_path, datasets):
