@@ -6,6 +6,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from metacontroller.model.train.finetune import FinetuneConfig
+
 
 @dataclass(frozen=True)
 class Args:
@@ -15,9 +17,9 @@ class Args:
     """Demonstrations to learn from (the committed 5- and 3-shot subsets)."""
     backbone: str = "shipped"
     """`shipped`, `random` or a backbone directory."""
-    steps: int = 1200
-    learning_rate: float = 1e-3
-    batch_size: int = 32
+    steps: int = FinetuneConfig.steps
+    learning_rate: float = FinetuneConfig.learning_rate
+    batch_size: int = FinetuneConfig.batch_size
     """Query windows per step."""
     select_every: int = 300
     """Score a snapshot on the selection states every this many steps (0: keep the last)."""
@@ -31,7 +33,6 @@ def run(args: Args) -> int:
     import torch
 
     from metacontroller.model.eval.fewshot import finetune_on_task
-    from metacontroller.model.train.finetune import FinetuneConfig
     from metacontroller.model.train.plots import plot_selection_curve
     from metacontroller.model.weights import load_backbone
 
