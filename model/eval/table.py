@@ -30,7 +30,7 @@ from metacontroller.model.eval.baselines.metamorph import FinetuneMode, finetune
 from metacontroller.model.eval.fewshot import demo_ids, demonstrations, evaluate, finetune_on_task, score
 from metacontroller.model.eval.rollout import Controller, Rollouts, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
-from metacontroller.model.train.finetune import SUPPORT_WINDOWS, FinetuneConfig
+from metacontroller.model.train.finetune import FinetuneConfig
 from metacontroller.model.train.loop import FitConfig
 from metacontroller.model.train.metamorph import MetaMorphCheckpoint
 from metacontroller.model.weights import Backbone, load_backbone
@@ -81,6 +81,8 @@ class TableConfig:
     batch_size: int = 8
     """Rows per step of the baselines, each of S support + Q query windows (`EpisodeShape`). Ours trains on
     as many query windows per step (8 x 4 = 32), matched against one shared support set."""
+    support_windows: int = FinetuneConfig.support_windows
+    """Ours: support windows per fine-tuning step, shared by its query windows."""
     learning_rate: float = 1e-3
     """Ours (adapter) and FS-DT (from scratch)."""
     metamorph_learning_rate: float = 3e-4
@@ -184,7 +186,7 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
                 "eval_seeds": list(seeds), "weights": weights}  # fmt: skip
     if method == "ours":
         settings.update(learning_rate=config.learning_rate, query_windows=_query_windows(config),
-                        support_windows=SUPPORT_WINDOWS)  # fmt: skip
+                        support_windows=config.support_windows)  # fmt: skip
     elif method == "fsdt":
         settings.update(learning_rate=config.learning_rate, model=asdict(FSDTConfig()))
     else:
@@ -209,6 +211,7 @@ def _train_and_evaluate(method: str, task: str, config: TableConfig, sources: _S
         backbone = sources.backbone
         finetune_config = FinetuneConfig(steps=config.steps, learning_rate=config.learning_rate,
                                          batch_size=_query_windows(config), seed=config.seed,
+                                         support_windows=config.support_windows,
                                          select_every=config.select_every)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")

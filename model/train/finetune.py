@@ -29,9 +29,6 @@ from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.loop import FitConfig, fit
 from metacontroller.model.weights import Backbone
 
-SUPPORT_WINDOWS = 4
-"""Support windows per fine-tuning step, shared by all its query windows."""
-
 
 @dataclass(frozen=True)
 class FinetuneConfig:
@@ -44,7 +41,9 @@ class FinetuneConfig:
     lora_rank: int | None = None
     """Must equal the backbone's rank (slots are shaped by it); None takes the backbone's."""
     batch_size: int = 32
-    """Query windows per step (matched against one shared set of `SUPPORT_WINDOWS` support windows)."""
+    """Query windows per step (matched against one shared set of `support_windows` support windows)."""
+    support_windows: int = 4
+    """Support windows per step, shared by all its query windows (meta-training's episodes hold 4)."""
     seed: int = 0
     event_every: int = 10
     """Report progress every this many steps."""
@@ -60,8 +59,10 @@ class FinetuneConfig:
             raise InvalidInputError(f"steps must be a positive integer, got {self.steps!r}")
         if not 0.0 < self.learning_rate <= 1.0:
             raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
-        if not isinstance(self.batch_size, int) or not 1 <= self.batch_size <= 256:
-            raise InvalidInputError(f"batch_size must be an integer in [1, 256], got {self.batch_size!r}")
+        for name in ("batch_size", "support_windows"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or not 1 <= value <= 256:
+                raise InvalidInputError(f"{name} must be an integer in [1, 256], got {value!r}")
 
 
 def closest_seen_embodiments(backbone: Backbone, spec: EmbodimentSpec) -> list[str]:
@@ -134,8 +135,8 @@ def finetune(
         )
     started = time.perf_counter()
     data = tokenize(spec, demos)
-    shape = EpisodeShape(support=SUPPORT_WINDOWS, query=config.batch_size, history=backbone.config.history,
-                         pack_tokens=spec.num_tokens)  # fmt: skip
+    shape = EpisodeShape(support=config.support_windows, query=config.batch_size,
+                         history=backbone.config.history, pack_tokens=spec.num_tokens)  # fmt: skip
 
     def sample(rng: np.random.Generator) -> EpisodeBatch:
         return sample_episodes([data], [0], [0], shape, rng)

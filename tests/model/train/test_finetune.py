@@ -88,6 +88,8 @@ def test_cancel_and_bad_inputs(tiny_backbone):
         finetune(tiny_backbone, env.spec, [rollout_demos("pendulum-swingup", 1, steps=5)[1][0]], env.name)
     with pytest.raises(InvalidInputError, match="steps must be a positive integer"):
         FinetuneConfig(steps=0)
+    with pytest.raises(InvalidInputError, match="support_windows must be an integer in"):
+        FinetuneConfig(support_windows=0)
     with pytest.raises(InvalidInputError, match="differs from the backbone's rank"):
         finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(lora_rank=16))
 
