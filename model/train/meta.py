@@ -66,7 +66,9 @@ class TrainConfig:
     any_task: float = 0.0
     """Probability that an episode runs on its embodiment's task-agnostic f_m slot (`ANY_TASK`, e.g.
     `walker-*`) instead of its task's: there the task can be read only from the support, as for a held-out
-    task. Fine-tuning a new task of a similar robot may start from that slot. 0: no such slots."""
+    task. Fine-tuning a new task of a similar robot may start from that slot. 0: no such slots. With 0.5 the
+    slot inferred training tasks from 5 demos nearly as well as their own slots, yet few-shot scores on the
+    hopper tasks fell (README, v4), so it is off by default."""
     tasks: tuple[str, ...] = ()
     """Training tasks to use (default: every training task that has data)."""
     datasets: Path | None = None
