@@ -45,7 +45,10 @@ def _pole_up(r: Readings, ctrl: np.ndarray, pm: PlanningModel) -> np.ndarray:
 def _roll_over(r: Readings, ctrl: np.ndarray, pm: PlanningModel) -> np.ndarray:
     """Cheetah legs_up: the true upside-down term is zero until the torso is past vertical, so no rollout from
     a standing cheetah sees any reward; slope toward turning over."""
-    return 0.3 * (1 - r["zaxis:torso"][..., 2]) / 2
+    # Leaning alone ends propped on a leg (pitch ~0.35 rad); rotation speed until it is over gets it round.
+    upright = r["zaxis:torso"][..., 2]
+    spin = np.minimum(np.abs(r["qvel:rooty"]), 8.0) / 8.0
+    return 0.3 * (1 - upright) / 2 + 0.1 * spin * (upright > 0)
 
 
 SHAPING: dict[str, RewardFn] = {
