@@ -16,7 +16,7 @@ from metacontroller.model.policy import AdapterRuntime
 from metacontroller.model.suite import TASKS, embodiment_spec
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.finetune import FinetuneConfig, finetune
-from metacontroller.model.weights import ANY_TASK, Backbone
+from metacontroller.model.weights import Backbone, any_task_name
 
 
 def demo_ids(shots: int) -> tuple[int, ...]:
@@ -55,7 +55,7 @@ def seen_task_adapter(
     embodiment = TASKS[task].embodiment
     if task not in backbone.tasks or embodiment not in backbone.embodiments:
         raise KeyError(f"the backbone was not meta-trained on {task} (it knows {sorted(backbone.tasks)})")
-    slot_name = f"{embodiment}-{ANY_TASK}" if any_task else task
+    slot_name = any_task_name(embodiment) if any_task else task
     if slot_name not in backbone.tasks:
         raise KeyError(f"the backbone has no task-agnostic slot {slot_name} (trained without --any-task)")
     seen = backbone.embodiments[embodiment]

@@ -26,7 +26,7 @@ from metacontroller.model.atomic import write_atomically
 from metacontroller.model.data.episodes import EpisodeShape, TokenizedTask, negate_actions, sample_episodes
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
-from metacontroller.model.weights import ANY_TASK, Backbone, SeenEmbodiment
+from metacontroller.model.weights import Backbone, SeenEmbodiment, any_task_name
 
 log = logging.getLogger(__name__)
 
@@ -64,11 +64,11 @@ class TrainConfig:
     its support; with 0.5 the model follows its support but scored lower few-shot on the hopper tasks
     (README), so it is off by default."""
     any_task: float = 0.0
-    """Probability that an episode runs on its embodiment's task-agnostic f_m slot (`ANY_TASK`, e.g.
-    `walker-*`) instead of its task's: there the task can be read only from the support, as for a held-out
-    task. Fine-tuning a new task of a similar robot may start from that slot. 0: no such slots. With 0.5 the
-    slot inferred training tasks from 5 demos nearly as well as their own slots, yet few-shot scores on the
-    hopper tasks fell (README, v4), so it is off by default."""
+    """Probability that an episode runs on its embodiment's task-agnostic f_m slot (e.g. `walker-*`) instead
+    of its task's: there the task can be read only from the support, as for a held-out task. Fine-tuning a new
+    task of a similar robot may start from that slot. 0: no such slots. With 0.5 the slot inferred training
+    tasks from 5 demos nearly as well as their own slots, yet few-shot scores on the hopper tasks fell
+    (README, v4), so it is off by default."""
     tasks: tuple[str, ...] = ()
     """Training tasks to use (default: every training task that has data)."""
     datasets: Path | None = None
@@ -227,9 +227,13 @@ class MetaDataset:
         slots = [int(i) for i in picks]
         if any_task > 0.0:
             agnostic = rng.random(batch_size) < any_task
-            slots = [len(self.tasks) + e if a else i
+            slots = [self.any_task_slot(e) if a else i
                      for i, e, a in zip(slots, embodiments, agnostic, strict=True)]  # fmt: skip
         return sample_episodes([self.tasks[i] for i in picks], embodiments, slots, shape, rng)
+
+    def any_task_slot(self, embodiment: int) -> int:
+        """The f_m slot of an embodiment's task-agnostic slot: numbered after the tasks' own."""
+        return len(self.task_names) + embodiment
 
     def backbone(self, model: MetaController, config: ModelConfig, info: dict) -> Backbone:
         seen = {
@@ -242,8 +246,7 @@ class MetaDataset:
         }
         tasks = {n: i for i, n in enumerate(self.task_names)}
         if config.n_task_slots > len(self.task_names):
-            first = len(self.task_names)
-            tasks |= {f"{e}-{ANY_TASK}": first + i for i, e in enumerate(self.embodiment_names)}
+            tasks |= {any_task_name(e): self.any_task_slot(i) for i, e in enumerate(self.embodiment_names)}
         return Backbone(model=model, config=config, hash="", embodiments=seen, tasks=tasks, info=info)
 
 
@@ -263,8 +266,8 @@ def _initialize_from(model: MetaController, backbone: Backbone, data: MetaDatase
     }  # fmt: skip
     agnostic = model.config.n_task_slots > len(data.task_names)
     for i, e in enumerate(data.embodiment_names) if agnostic else ():
-        if f"{e}-{ANY_TASK}" in backbone.tasks:
-            slots["task"][len(data.task_names) + i] = backbone.tasks[f"{e}-{ANY_TASK}"]
+        if any_task_name(e) in backbone.tasks:
+            slots["task"][data.any_task_slot(i)] = backbone.tasks[any_task_name(e)]
     kinds = adaptive_parameters(model)
     for name, param in model.named_parameters():
         if name not in kinds:

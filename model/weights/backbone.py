@@ -20,8 +20,11 @@ from metacontroller.model.nn.model import MetaController
 
 SHIPPED = Path(__file__).parent / "shipped"
 """Where the project's own meta-trained backbone is committed."""
-ANY_TASK = "*"
-"""Task part of the name of an embodiment's task-agnostic slot in `Backbone.tasks` (`walker-*`)."""
+
+
+def any_task_name(embodiment: str) -> str:
+    """Name of an embodiment's task-agnostic slot in `Backbone.tasks` (`walker-*`)."""
+    return f"{embodiment}-*"
 
 
 @dataclass(frozen=True)
