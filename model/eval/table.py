@@ -83,6 +83,8 @@ class TableConfig:
     as many query windows per step (8 x 4 = 32), matched against one shared support set."""
     support_windows: int = FinetuneConfig.support_windows
     """Ours: support windows per fine-tuning step, shared by its query windows."""
+    dropout: bool = FinetuneConfig.dropout
+    """Ours: dropout and drop-path in the frozen backbone while the adapter trains."""
     learning_rate: float = 1e-3
     """Ours (adapter) and FS-DT (from scratch)."""
     metamorph_learning_rate: float = 3e-4
@@ -186,7 +188,7 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
                 "eval_seeds": list(seeds), "weights": weights}  # fmt: skip
     if method == "ours":
         settings.update(learning_rate=config.learning_rate, query_windows=_query_windows(config),
-                        support_windows=config.support_windows)  # fmt: skip
+                        support_windows=config.support_windows, dropout=config.dropout)  # fmt: skip
     elif method == "fsdt":
         settings.update(learning_rate=config.learning_rate, model=asdict(FSDTConfig()))
     else:
@@ -211,7 +213,7 @@ def _train_and_evaluate(method: str, task: str, config: TableConfig, sources: _S
         backbone = sources.backbone
         finetune_config = FinetuneConfig(steps=config.steps, learning_rate=config.learning_rate,
                                          batch_size=_query_windows(config), seed=config.seed,
-                                         support_windows=config.support_windows,
+                                         support_windows=config.support_windows, dropout=config.dropout,
                                          select_every=config.select_every)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")

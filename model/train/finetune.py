@@ -53,6 +53,10 @@ class FinetuneConfig:
     """bf16 autocast of forward and backward. On this project's CPUs (AMX) a step took 1.2 s instead of
     3.0 s, and over 50 synthetic steps the loss stayed within 0.7% of fp32's
     (``python -m metacontroller.model.nn.bench --train-precision``)."""
+    dropout: bool = False
+    """Dropout and drop-path in the frozen backbone while the adapter trains. Off, the adapter fits the
+    network that serving runs: on hopper-stand (1,200 steps) the final loss went 0.0158 -> 0.0085 and the
+    score 23.6 -> 36.6, and selection kept improving to the last step instead of peaking at 600 (README)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.steps, int) or self.steps < 1:
@@ -161,7 +165,7 @@ def finetune(
 
     fit_config = FitConfig(steps=config.steps, batch_size=1, learning_rate=config.learning_rate,
                            select_every=config.select_every, seed=config.seed, event_every=config.event_every,
-                           bf16=config.bf16)  # fmt: skip
+                           bf16=config.bf16, dropout=config.dropout)  # fmt: skip
     metrics = fit(model, trainable, sample, lambda batch: model(batch)[0], fit_config,
                   select=(lambda: select(snapshot())) if select else None, on_event=on_event,
                   should_stop=should_stop)  # fmt: skip

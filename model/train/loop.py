@@ -51,6 +51,8 @@ class FitConfig:
     """With a checkpoint path, save model + optimizer every this many steps (and at the end)."""
     bf16: bool = False
     """bf16 autocast of forward and backward (the loss itself is computed in fp32)."""
+    dropout: bool = True
+    """Train in train mode (dropout, drop-path); False: in eval mode, the deterministic network served."""
     max_minutes: float = 0.0
     """Stop after this many minutes (a normal end: checkpointed, selected, reported); 0: no limit."""
     device: str = "cpu"
@@ -90,7 +92,7 @@ def fit(
     """
     started = time.perf_counter()
     device = torch.device(config.device)
-    model.to(device).train()
+    model.to(device).train(config.dropout)
     trainable = [p for p in parameters if p.requires_grad]
     # fused: one kernel for all tensors instead of a loop of small per-tensor updates (adapters are many).
     optimizer = torch.optim.AdamW(trainable, lr=config.learning_rate, weight_decay=0.0, fused=True)
@@ -134,7 +136,7 @@ def fit(
         if select is not None and ((config.select_every and step % config.select_every == 0) or last):
             model.cpu().eval()
             score = select()
-            model.to(device).train()
+            model.to(device).train(config.dropout)
             curve.append((step, score))
             if on_event is not None:
                 on_event({"step": step, "total": config.steps, "selection_score": score})

@@ -1,4 +1,5 @@
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -118,9 +119,24 @@ def test_finetune_repeats_exactly_whatever_ran_before_it():
                          n_embodiment_slots=2, n_task_slots=2)  # fmt: skip
     backbone = Backbone.random(config)
     env, demos = rollout_demos("pendulum-swingup", count=2, steps=30)
-    first = finetune(backbone, env.spec, demos, env.name, FinetuneConfig(steps=4, batch_size=2, bf16=False))
+    config = FinetuneConfig(steps=4, batch_size=2, bf16=False, dropout=True)
+    first = finetune(backbone, env.spec, demos, env.name, config)
     torch.rand(1000)
-    second = finetune(backbone, env.spec, demos, env.name, FinetuneConfig(steps=4, batch_size=2, bf16=False))
+    second = finetune(backbone, env.spec, demos, env.name, config)
     assert first.tensors.keys() == second.tensors.keys()
     for name, tensor in first.tensors.items():
         assert torch.equal(tensor, second.tensors[name]), name
+
+
+def test_finetune_without_dropout_trains_the_network_that_serves():
+    noisy_config = ModelConfig(hidden=32, heads=2, blocks=1, lora_rank=4, dropout=0.3, drop_path=0.3,
+                               n_embodiment_slots=2, n_task_slots=2)  # fmt: skip
+    noisy = Backbone.random(noisy_config)
+    quiet = Backbone.random(dataclasses.replace(noisy_config, dropout=0.0, drop_path=0.0))  # same weights
+    env, demos = rollout_demos("pendulum-swingup", count=2, steps=30)
+    config = FinetuneConfig(steps=4, batch_size=2, bf16=False)
+    off = finetune(noisy, env.spec, demos, env.name, config)
+    reference = finetune(quiet, env.spec, demos, env.name, dataclasses.replace(config, dropout=True))
+    on = finetune(noisy, env.spec, demos, env.name, dataclasses.replace(config, dropout=True))
+    assert all(torch.equal(off.tensors[name], reference.tensors[name]) for name in off.tensors)
+    assert not all(torch.equal(off.tensors[name], on.tensors[name]) for name in off.tensors)
