@@ -1,4 +1,5 @@
-"""Behaviour cloning on episodic batches: the baselines' objective.
+"""Behaviour cloning on episodic batches: the masked action MSE every model here trains with (ours on its
+query windows, the baselines on every window of a row).
 
 The baselines learn from the same `EpisodeBatch`es as the Meta-Controller (`sample_episodes`), so data,
 batch size and step counts line up with ours. They have no support set, so they ignore the support/query
@@ -21,7 +22,7 @@ def windows(batch: EpisodeBatch) -> tuple[torch.Tensor, torch.Tensor, torch.Tens
 
 def bc_loss(pred: torch.Tensor, actions: torch.Tensor, valid: torch.Tensor,
             actuated: torch.Tensor) -> torch.Tensor:
-    """MSE over actuated tokens of valid steps (the loss of our meta-training): pred, actions (B, N, T, J)."""
+    """MSE over actuated tokens of valid steps: pred, actions (B, N, T, J)."""
     weight = (valid.unsqueeze(-1) & actuated[:, None, None, :]).float()  # (B, N, T, J)
     error = pred.float() - actions  # fp32 loss even under bf16 autocast
     return (error.square() * weight).sum() / weight.sum().clamp(min=1.0)

@@ -50,7 +50,7 @@ def throughput(config: ModelConfig, batch_size: int = 16, S: int = 4, Q: int = 4
     for i in range(warmup + steps):
         start = time.perf_counter()
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            loss, _ = model(batch)
+            loss = model(batch)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
@@ -99,7 +99,7 @@ def loss_trajectory(config: ModelConfig, bf16: bool, finetune: bool, steps: int 
         torch.manual_seed(step)  # the same dropout draws in both precisions
         start = time.perf_counter()
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-            loss, _ = model(batches[step % len(batches)])
+            loss = model(batches[step % len(batches)])
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(params, 5.0)

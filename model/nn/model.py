@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from .batch import GLOBAL, HINGE, SLIDE, EpisodeBatch
+from .bc import bc_loss
 from .blocks import Stack, attend, dropout
 from .config import ModelConfig
 
@@ -147,16 +148,7 @@ class MetaController(nn.Module):
         k, v, mask = self.sigma.keys_values(m[:, :S], v_s, batch.support_valid)
         return self.decode(self.sigma(m[:, S:], k, v, mask))
 
-    def forward(self, batch: EpisodeBatch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    def forward(self, batch: EpisodeBatch) -> torch.Tensor:
         """Episodic meta-learning loss (paper Eq. 7): MSE over actuated tokens of valid query steps."""
-        pred = self.predict(batch)  # (B, Q, T, J)
-        weight = (batch.query_valid.unsqueeze(-1) & batch.actuated[:, None, None, :]).float()
-        count = weight.sum().clamp(min=1.0)
-        error = pred.float() - batch.query_actions  # fp32 loss even under bf16 autocast
-        loss = (error.square() * weight).sum() / count
-        metrics = {
-            "losses/action_mse": loss.detach(),
-            "losses/action_mae": (error.abs() * weight).sum().detach() / count,
-        }
-        return loss, metrics
+        return bc_loss(self.predict(batch), batch.query_actions, batch.query_valid, batch.actuated)
 

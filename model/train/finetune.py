@@ -91,7 +91,7 @@ def closest_seen_embodiments(backbone: Backbone, spec: EmbodimentSpec) -> list[s
 def _demo_loss(model: MetaController, batches: Sequence[EpisodeBatch]) -> float:
     device = next(model.parameters()).device
     model.eval()
-    return float(np.mean([model(batch.to(device))[0].item() for batch in batches]))
+    return float(np.mean([model(batch.to(device)).item() for batch in batches]))
 
 
 def starting_model(
@@ -166,7 +166,7 @@ def finetune(
     fit_config = FitConfig(steps=config.steps, batch_size=1, learning_rate=config.learning_rate,
                            select_every=config.select_every, seed=config.seed, event_every=config.event_every,
                            bf16=config.bf16, dropout=config.dropout)  # fmt: skip
-    metrics = fit(model, trainable, sample, lambda batch: model(batch)[0], fit_config,
+    metrics = fit(model, trainable, sample, model, fit_config,
                   select=(lambda: select(snapshot())) if select else None, on_event=on_event,
                   should_stop=should_stop)  # fmt: skip
     adapter = snapshot()  # the model now holds the selected (or the last) snapshot

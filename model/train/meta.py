@@ -344,7 +344,7 @@ def train(config: TrainConfig) -> Backbone:
         batch = data.sample(config.batch_size, shape, rng, config.any_task)
         batch = negate_actions(batch, config.negate_actions, rng).to(device)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
-            loss, _ = trained(batch)
+            loss = trained(batch)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)

@@ -92,7 +92,7 @@ def test_fine_tuning_changes_only_adaptive_tensors(config: ModelConfig, model: M
     assert {id(p) for p in trainable} == {id(p) for n, p in tuned.named_parameters() if n in kinds}
     before = {n: p.detach().clone() for n, p in tuned.named_parameters()}
     optimizer = torch.optim.AdamW(trainable, lr=1e-2, weight_decay=0.01)
-    loss, _ = tuned(random_batch(tuned.config, batch_size=2, S=2, Q=2, J=6, seed=9))
+    loss = tuned(random_batch(tuned.config, batch_size=2, S=2, Q=2, J=6, seed=9))
     loss.backward()
     optimizer.step()
     changed = {n for n, p in tuned.named_parameters() if not torch.equal(p, before[n])}

@@ -22,9 +22,8 @@ def test_shapes_loss_and_gradients(config: ModelConfig, model: MetaController, b
     batch.check(config.max_tokens)
     assert model.predict(batch).shape == batch.query_actions.shape
     model.train()
-    loss, metrics = model(batch)
+    loss = model(batch)
     assert loss.ndim == 0 and torch.isfinite(loss)
-    assert set(metrics) == {"losses/action_mse", "losses/action_mae"}
     loss.backward()
     missing = [n for n, p in model.named_parameters() if p.grad is None]
     assert not missing, f"parameters unused by the forward pass: {missing}"
