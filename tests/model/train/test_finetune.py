@@ -119,10 +119,10 @@ def test_finetune_repeats_exactly_whatever_ran_before_it():
                          n_embodiment_slots=2, n_task_slots=2)  # fmt: skip
     backbone = Backbone.random(config)
     env, demos = rollout_demos("pendulum-swingup", count=2, steps=30)
-    config = FinetuneConfig(steps=4, batch_size=2, bf16=False, dropout=True)
-    first = finetune(backbone, env.spec, demos, env.name, config)
+    settings = FinetuneConfig(steps=4, batch_size=2, bf16=False, dropout=True)
+    first = finetune(backbone, env.spec, demos, env.name, settings)
     torch.rand(1000)
-    second = finetune(backbone, env.spec, demos, env.name, config)
+    second = finetune(backbone, env.spec, demos, env.name, settings)
     assert first.tensors.keys() == second.tensors.keys()
     for name, tensor in first.tensors.items():
         assert torch.equal(tensor, second.tensors[name]), name
