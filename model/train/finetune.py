@@ -55,8 +55,8 @@ class FinetuneConfig:
     (``python -m metacontroller.model.nn.bench --train-precision``)."""
     dropout: bool = False
     """Dropout and drop-path in the frozen backbone while the adapter trains. Off, the adapter fits the
-    network that serving runs: on hopper-stand (1,200 steps) the final loss went 0.0158 -> 0.0085 and the
-    score 23.6 -> 36.6, and selection kept improving to the last step instead of peaking at 600 (README)."""
+    network that serving runs: the final loss fell 1.5-3.3x on all 8 held-out tasks (hopper-stand, 1,200
+    steps: 0.0158 -> 0.0085, to FS-DT's level) and selection kept improving to the last step (README)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.steps, int) or self.steps < 1:
