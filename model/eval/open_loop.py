@@ -17,7 +17,7 @@ import numpy as np
 from metacontroller.model.data.episodes import Demo
 from metacontroller.model.data.format import Trajectory
 from metacontroller.model.data.store import TaskDataset
-from metacontroller.model.policy import AdapterRuntime
+from metacontroller.model.eval.rollout import Controller
 
 
 @dataclass(frozen=True)
@@ -32,16 +32,17 @@ class OpenLoopError:
     """Pearson correlation of the policy's and the expert's controls."""
 
 
-def open_loop_error(runtime: AdapterRuntime, trajectories: Sequence[Demo], steps: int = 0) -> OpenLoopError:
-    """Each trajectory gets a fresh policy (empty history); `steps` > 0 compares only its first steps."""
+def open_loop_error(controller: Controller, trajectories: Sequence[Demo], steps: int = 0) -> OpenLoopError:
+    """Any method's controller (ours' `Policy`, a baseline's); it is reset (empty history) before every
+    trajectory. `steps` > 0 compares only each trajectory's first steps."""
     if not trajectories:
         raise ValueError("open-loop error needs at least one trajectory")
     predicted, expert = [], []
     for trajectory in trajectories:
-        policy = runtime.new_policy()
+        controller.reset()
         length = min(steps, len(trajectory.action)) if steps else len(trajectory.action)
         for t in range(length):
-            predicted.append(policy.act(trajectory.qpos[t], trajectory.qvel[t], trajectory.extras[t]))
+            predicted.append(controller.act(trajectory.qpos[t], trajectory.qvel[t], trajectory.extras[t]))
         expert.append(np.asarray(trajectory.action[:length], dtype=np.float64))
     ours, theirs = np.asarray(predicted, dtype=np.float64), np.concatenate(expert)
     return OpenLoopError(steps=len(theirs), mse=float(((ours - theirs) ** 2).mean()),

@@ -27,8 +27,9 @@ from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.eval.baselines.fsdt import FSDTConfig, train_fsdt
 from metacontroller.model.eval.baselines.metamorph import FinetuneMode, finetune_metamorph
-from metacontroller.model.eval.fewshot import demo_ids, demonstrations, evaluate, finetune_on_task, score
-from metacontroller.model.eval.rollout import Controller, Rollouts, rollout
+from metacontroller.model.eval.fewshot import demo_ids, demonstrations, finetune_on_task, score, task_runtime
+from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
+from metacontroller.model.eval.rollout import Controller, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
 from metacontroller.model.train.finetune import FinetuneConfig
 from metacontroller.model.train.loop import FitConfig
@@ -60,6 +61,10 @@ PAPER: dict[int, dict[str, tuple[tuple[float, float], ...]]] = {
 }
 """Paper numbers (normalized mean, standard error) in HELD_OUT order."""
 PAPER_AVERAGE = {5: {"fsdt": 21.8, "metamorph": 37.9, "ours": 71.1}, 3: {"metamorph": 30.1, "ours": 57.0}}
+OPEN_LOOP_TRAJECTORIES = 3
+"""Unseen expert trajectories (outside the demos, best stage first) on which every run's open-loop action
+error is measured: a closed-loop score varies a lot between training seeds; this separates fitting the
+demonstrations from surviving closed-loop (model/eval/open_loop.py)."""
 
 
 @dataclass(frozen=True)
@@ -196,12 +201,10 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
     return settings
 
 
-def _train_and_evaluate(method: str, task: str, config: TableConfig, sources: _Sources,
-                        seeds: tuple[int, ...], cell_dir: Path,
-                        on_event: Callable[[dict[str, Any]], None]) -> tuple[Rollouts, dict]:
-    torch.manual_seed(config.seed)  # new weights come from torch's global generator, not the last cell's
-    ids = demo_ids(config.shots)
-    demos = demonstrations(task, ids)
+def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_dir: Path,
+           on_event: Callable[[dict[str, Any]], None]) -> tuple[Controller, dict[str, Any]]:
+    """One few-shot training run: the trained method's controller and its training metrics."""
+    demos = demonstrations(task, demo_ids(config.shots))
     spec = embodiment_spec(TASKS[task].embodiment)
     selection = load_splits().selection_seeds
 
@@ -217,16 +220,13 @@ def _train_and_evaluate(method: str, task: str, config: TableConfig, sources: _S
                                          select_every=config.select_every)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
-        return evaluate(backbone, adapter, task, demos, seeds), dict(adapter.metadata["metrics"])
+        return task_runtime(backbone, adapter, task, demos).new_policy(), dict(adapter.metadata["metrics"])
     if method == "fsdt":
-        fsdt, metrics = train_fsdt(spec, demos, FSDTConfig(), _fit_config(config, config.learning_rate),
-                                   select=chosen, on_event=on_event)  # fmt: skip
-        return rollout(task, fsdt, seeds), metrics
-    metamorph, metrics = finetune_metamorph(sources.metamorph, spec, demos,
-                                            _fit_config(config, config.metamorph_learning_rate),
-                                            mode=config.metamorph_mode, select=chosen,
-                                            on_event=on_event)  # fmt: skip
-    return rollout(task, metamorph, seeds), metrics
+        return train_fsdt(spec, demos, FSDTConfig(), _fit_config(config, config.learning_rate),
+                          select=chosen, on_event=on_event)  # fmt: skip
+    return finetune_metamorph(sources.metamorph, spec, demos,
+                              _fit_config(config, config.metamorph_learning_rate),
+                              mode=config.metamorph_mode, select=chosen, on_event=on_event)  # fmt: skip
 
 
 def _summarize(runs: list[dict[str, Any]], seeds: list[int], settings: dict[str, Any]) -> dict[str, Any]:
@@ -238,7 +238,11 @@ def _summarize(runs: list[dict[str, Any]], seeds: list[int], settings: dict[str,
         stderr = values.std(ddof=1) / np.sqrt(len(values)) if len(runs) > 1 else runs[0][f"{quantity}_stderr"]
         return {f"{quantity}_mean": float(values.mean()), f"{quantity}_stderr": float(stderr)}
 
-    return {**mean_and_stderr("normalized"), **mean_and_stderr("return"), "seeds": list(seeds),
+    # Runs cached before open-loop errors were recorded have none.
+    open_loop = [r["open_loop"] for r in runs if "open_loop" in r]
+    errors = {"open_loop_mse": float(np.mean([e["mse"] for e in open_loop])),
+              "open_loop_zero_mse": open_loop[0]["zero_mse"]} if open_loop else {}  # fmt: skip
+    return {**mean_and_stderr("normalized"), **mean_and_stderr("return"), **errors, "seeds": list(seeds),
             "train_seeds": [r["seed"] for r in runs], "expert": runs[0]["expert"],
             "random": runs[0]["random"], "runs": runs, "settings": settings}  # fmt: skip
 
@@ -260,13 +264,17 @@ def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, s
             event({"cached": str(path), "seed": seed})
             continue
         path.parent.mkdir(parents=True, exist_ok=True)
-        returns, train = _train_and_evaluate(method, task, replace(config, seed=seed), sources, tuple(seeds),
-                                             path.parent, event)  # fmt: skip
+        controller, train = _train(method, task, replace(config, seed=seed), sources, path.parent, event)
+        returns = rollout(task, controller, seeds)
         result = score(task, returns)
+        unseen = unseen_trajectories(task, demo_ids(config.shots), OPEN_LOOP_TRAJECTORIES)
         runs[seed] = {"seed": seed, "normalized_mean": result.normalized_mean,
                       "normalized_stderr": result.normalized_stderr, "return_mean": returns.mean,
                       "return_stderr": returns.stderr, "returns": list(returns.returns),
                       "expert": result.expert, "random": result.random, "train": train}  # fmt: skip
+        if unseen:  # a dataset of nothing but the demos has no trajectory to compare with
+            runs[seed]["open_loop"] = {**asdict(open_loop_error(controller, unseen)),
+                                       "trajectories": [t.meta.index for t in unseen]}  # fmt: skip
         # Runs of seeds this invocation did not ask for stay in the file.
         _write_json(path, {"settings": settings, "runs": [runs[k] for k in sorted(runs)]})
         event({"seed": seed, "normalized_mean": result.normalized_mean, "return_mean": returns.mean})
@@ -342,9 +350,27 @@ def markdown(table: dict[str, Any]) -> str:
     for method, row in table["paper"].items():
         cells = [_cell(*row["tasks"][t]) for t in HELD_OUT]
         lines.append(f"| *paper: {METHODS[method]}* | " + " | ".join(cells) + f" | {row['average']:.1f} |")
+    lines += _open_loop_table(table)
     missing = [t for t in table["tasks"] if t not in HELD_OUT]
     if missing:
         lines += ["", f"Tasks outside the paper's columns: {', '.join(missing)} (in the JSON only)."]
     elif run != set(HELD_OUT):
         lines += ["", "–: not run; the average is over the tasks run."]
     return "\n".join(lines) + "\n"
+
+
+def _open_loop_table(table: dict[str, Any]) -> list[str]:
+    """Open-loop action MSE per cell (mean over its runs that recorded one), with the zero policy's."""
+    rows = {m: {t: c["open_loop_mse"] for t, c in row["tasks"].items() if "open_loop_mse" in c}
+            for m, row in table["methods"].items()}  # fmt: skip
+    if not any(rows.values()):
+        return []
+    zero = {t: c["open_loop_zero_mse"] for row in table["methods"].values() for t, c in row["tasks"].items()
+            if "open_loop_zero_mse" in c}  # fmt: skip
+    lines = ["", f"Open-loop action MSE on {OPEN_LOOP_TRAJECTORIES} unseen expert trajectories per task (the "
+             "policy fed the expert's states; lower is better):", "",
+             "| method | " + " | ".join(COLUMNS) + " |", "|---" * (len(COLUMNS) + 1) + "|"]  # fmt: skip
+    for label, errors in [(METHODS[m], e) for m, e in rows.items()] + [("*zero policy*", zero)]:
+        cells = [f"{errors[t]:.4f}" if t in errors else "–" for t in HELD_OUT]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines

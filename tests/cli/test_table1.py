@@ -31,7 +31,7 @@ def write_scored_dataset(root: Path, task: str, count: int) -> None:
 def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     root = tmp_path / "datasets"
     write_splits(default_splits(), root)
-    write_scored_dataset(root, "reacher_four-easy", count=5)
+    write_scored_dataset(root, "reacher_four-easy", count=7)  # 5 demos + 2 to compare open-loop
     write_dataset(root, "pendulum-swingup", count=3)
     env = {**os.environ, "METACONTROLLER_DATASETS": str(root), "OMP_NUM_THREADS": "1"}
 
@@ -55,14 +55,21 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
         assert len(cell["runs"][0]["returns"]) == 1 and cell["runs"][0]["train"]["steps"] == 2
         assert math.isfinite(cell["normalized_mean"]) and cell["expert"] == 500.0
         assert row["average"] == {"normalized_mean": cell["normalized_mean"], "tasks": 1}
+        open_loop = cell["runs"][0]["open_loop"]
+        assert open_loop["trajectories"] == [6, 5] and open_loop["steps"] == 2 * 30  # best stage first
+        assert cell["open_loop_mse"] == open_loop["mse"] > 0 and cell["open_loop_zero_mse"] > 0
     assert table["paper"]["ours"]["average"] == 71.1
     markdown = (results / "table1-5shot.md").read_text()
     assert "Command: `metacontroller table1 --methods ours,fsdt,metamorph" in markdown
     rows = [line for line in markdown.splitlines() if line.startswith("| ")]
     assert rows[0].startswith("| method | hopper hop |") and rows[0].endswith("| avg. |")
-    assert [r.split(" | ")[0] for r in rows[1:]] == ["| FS-DT", "| MetaMorph", "| Ours", "| *paper: FS-DT*",
-                                                     "| *paper: MetaMorph*", "| *paper: Ours*"]  # fmt: skip
-    assert rows[-1].endswith("| 71.1 |") and all(len(r.split(" | ")) == 10 for r in rows)
+    assert [r.split(" | ")[0] for r in rows[1:7]] == ["| FS-DT", "| MetaMorph", "| Ours", "| *paper: FS-DT*",
+                                                      "| *paper: MetaMorph*", "| *paper: Ours*"]  # fmt: skip
+    assert rows[6].endswith("| 71.1 |") and all(len(r.split(" | ")) == 10 for r in rows[:7])
+    open_loop_rows = rows[8:]  # after the open-loop table's header
+    labels = ["| FS-DT", "| MetaMorph", "| Ours", "| *zero policy*"]
+    assert [r.split(" | ")[0] for r in open_loop_rows] == labels
+    assert all(r.count("–") == 7 for r in open_loop_rows)  # one task of 8 was run
     assert (results / "table1-5shot" / "ours" / "reacher_four-easy-0.safetensors").exists()
 
     # A second run finds every cell cached; other settings would recompute.

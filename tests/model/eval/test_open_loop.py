@@ -31,27 +31,27 @@ def tuned():
 
 
 @pytest.fixture(scope="module")
-def runtime_and_demos(tuned):
+def policy_and_demos(tuned):
     backbone, adapter, spec, demos = tuned
-    return AdapterRuntime(backbone, adapter, spec, demos[:2]), demos
+    return AdapterRuntime(backbone, adapter, spec, demos[:2]).new_policy(), demos
 
 
-def test_open_loop_error_restarts_the_policy_for_every_trajectory(runtime_and_demos):
-    runtime, demos = runtime_and_demos
-    once = open_loop_error(runtime, [demos[2]])
-    twice = open_loop_error(runtime, [demos[2], demos[2]])  # a history kept across them would differ
+def test_open_loop_error_restarts_the_policy_for_every_trajectory(policy_and_demos):
+    policy, demos = policy_and_demos
+    once = open_loop_error(policy, [demos[2]])
+    twice = open_loop_error(policy, [demos[2], demos[2]])  # a history kept across them would differ
     assert twice.steps == 2 * once.steps == 40
     assert twice.mse == pytest.approx(once.mse) and twice.correlation == pytest.approx(once.correlation)
 
 
-def test_open_loop_error_compares_the_first_steps_against_the_expert_scale(runtime_and_demos):
-    runtime, demos = runtime_and_demos
-    error = open_loop_error(runtime, demos[1:], steps=5)
+def test_open_loop_error_compares_the_first_steps_against_the_expert_scale(policy_and_demos):
+    policy, demos = policy_and_demos
+    error = open_loop_error(policy, demos[1:], steps=5)
     expert = np.concatenate([d.action[:5] for d in demos[1:]])
     assert error.steps == 10 and error.zero_mse == pytest.approx(float((expert**2).mean()))
     assert error.mse > 0 and -1 <= error.correlation <= 1
     with pytest.raises(ValueError, match="at least one trajectory"):
-        open_loop_error(runtime, [])
+        open_loop_error(policy, [])
 
 
 def test_negated_support_negates_the_token_actions_and_changes_what_a_random_backbone_does(tuned):
@@ -63,4 +63,5 @@ def test_negated_support_negates_the_token_actions_and_changes_what_a_random_bac
         assert np.allclose(codec.encode(flipped.action), -codec.encode(original.action))
     runtime = AdapterRuntime(backbone, adapter, spec, demos[:2])
     flipped = AdapterRuntime(backbone, adapter, spec, negated)
-    assert open_loop_error(flipped, [demos[2]]).mse != pytest.approx(open_loop_error(runtime, [demos[2]]).mse)
+    assert open_loop_error(flipped.new_policy(), [demos[2]]).mse != pytest.approx(
+        open_loop_error(runtime.new_policy(), [demos[2]]).mse)
