@@ -92,6 +92,9 @@ class TableConfig:
     """Ours: dropout and drop-path in the frozen backbone while the adapter trains."""
     learning_rate: float = 1e-3
     """Ours (adapter) and FS-DT (from scratch)."""
+    ema: float = 0.0
+    """Every method: decay of a moving average of the trained parameters, which selection scores and the
+    run keeps (0: off; `FitConfig.ema`)."""
     metamorph_learning_rate: float = 3e-4
     """MetaMorph fine-tuning (lower: every pre-trained weight moves)."""
     select_every: int = 300
@@ -143,7 +146,7 @@ class TableConfig:
 
 def _fit_config(config: TableConfig, learning_rate: float) -> FitConfig:
     return FitConfig(steps=config.steps, batch_size=config.batch_size, learning_rate=learning_rate,
-                     select_every=config.select_every, seed=config.seed)  # fmt: skip
+                     select_every=config.select_every, seed=config.seed, ema=config.ema)  # fmt: skip
 
 
 class _Sources:
@@ -191,6 +194,8 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
                 "demos": "sha256-" + demos.hexdigest()[:32],
                 "steps": config.steps, "batch_size": config.batch_size, "select_every": config.select_every,
                 "eval_seeds": list(seeds), "weights": weights}  # fmt: skip
+    if config.ema:  # absent when off, so that the cells cached before it existed stay valid
+        settings["ema"] = config.ema
     if method == "ours":
         settings.update(learning_rate=config.learning_rate, query_windows=_query_windows(config),
                         support_windows=config.support_windows, dropout=config.dropout)  # fmt: skip
@@ -217,7 +222,7 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
         finetune_config = FinetuneConfig(steps=config.steps, learning_rate=config.learning_rate,
                                          batch_size=_query_windows(config), seed=config.seed,
                                          support_windows=config.support_windows, dropout=config.dropout,
-                                         select_every=config.select_every)  # fmt: skip
+                                         select_every=config.select_every, ema=config.ema)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
         return task_runtime(backbone, adapter, task, demos).new_policy(), dict(adapter.metadata["metrics"])

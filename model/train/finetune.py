@@ -53,6 +53,9 @@ class FinetuneConfig:
     """bf16 autocast of forward and backward. On this project's CPUs (AMX) a step took 1.2 s instead of
     3.0 s, and over 50 synthetic steps the loss stayed within 0.7% of fp32's
     (``python -m metacontroller.model.nn.bench --train-precision``)."""
+    ema: float = 0.0
+    """Decay of a moving average of the adapter's parameters, which selection scores and the adapter
+    holds (0: off; `FitConfig.ema`)."""
     dropout: bool = False
     """Dropout and drop-path in the frozen backbone while the adapter trains. Off, the adapter fits the
     network that serving runs: the final loss fell 1.5-3.3x on all 8 held-out tasks (hopper-stand, 1,200
@@ -165,7 +168,7 @@ def finetune(
 
     fit_config = FitConfig(steps=config.steps, batch_size=1, learning_rate=config.learning_rate,
                            select_every=config.select_every, seed=config.seed, event_every=config.event_every,
-                           bf16=config.bf16, dropout=config.dropout)  # fmt: skip
+                           bf16=config.bf16, dropout=config.dropout, ema=config.ema)  # fmt: skip
     metrics = fit(model, trainable, sample, model, fit_config,
                   select=(lambda: select(snapshot())) if select else None, on_event=on_event,
                   should_stop=should_stop)  # fmt: skip

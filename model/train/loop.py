@@ -7,9 +7,10 @@ selection with a learning curve. Meta-training (`model/train/meta.py`) has its o
 packing and its metrics log.
 """
 
+import contextlib
 import logging
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -53,6 +54,10 @@ class FitConfig:
     """bf16 autocast of forward and backward (the loss itself is computed in fp32)."""
     dropout: bool = True
     """Train in train mode (dropout, drop-path); False: in eval mode, the deterministic network served."""
+    ema: float = 0.0
+    """Decay per step of an exponential moving average of the trained parameters (0: off). Selection
+    scores the average and the run ends holding it: one step's weights are a noisy draw, and closed-loop
+    control punishes their noise (hopper hop's selection score went 21, 32, 26, 77 at steps 300 ... 1,200)."""
     max_minutes: float = 0.0
     """Stop after this many minutes (a normal end: checkpointed, selected, reported); 0: no limit."""
     device: str = "cpu"
@@ -64,12 +69,42 @@ class FitConfig:
                 raise InvalidInputError(f"{name} must be a positive integer, got {value!r}")
         if not 0.0 < self.learning_rate <= 1.0:
             raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
+        if not 0.0 <= self.ema < 1.0:
+            raise InvalidInputError(f"ema must be in [0, 1), got {self.ema!r}")
 
     def rate(self, step: int) -> float:
         """Learning rate of (0-based) `step`: the schedule of our meta-training (model/train/meta.py)."""
         if step >= self.warmup and not self.decay:
             return self.learning_rate
         return warmup_poly_decay(step, self.learning_rate, self.warmup, self.steps, 0.9)
+
+    def ema_decay(self, step: int) -> float:
+        """Decay of the average after (1-based) `step`: short at first, so that early steps fade fast."""
+        return min(self.ema, (1 + step) / (10 + step))
+
+
+class _Average:
+    """An exponential moving average of some parameters, and a context that swaps it into them."""
+
+    def __init__(self, parameters: list[nn.Parameter]) -> None:
+        self.parameters = parameters
+        self.values = [p.detach().clone() for p in parameters]
+
+    @torch.no_grad()
+    def update(self, decay: float) -> None:
+        torch._foreach_lerp_(self.values, [p.detach() for p in self.parameters], 1.0 - decay)
+
+    @contextlib.contextmanager
+    def swapped_in(self) -> Iterator[None]:
+        with torch.no_grad():
+            current = [p.detach().clone() for p in self.parameters]
+            for p, value in zip(self.parameters, self.values, strict=True):
+                p.copy_(value)
+            try:
+                yield
+            finally:
+                for p, value in zip(self.parameters, current, strict=True):
+                    p.copy_(value)
 
 
 def fit(
@@ -84,7 +119,8 @@ def fit(
     checkpoint: Path | None = None,
 ) -> dict[str, Any]:
     """Train the `parameters` of `model` that require grad on sampled batches; return metrics. The model
-    ends on the CPU in eval mode, holding the best snapshot under `select` (if given) or the last one.
+    ends on the CPU in eval mode, holding the best snapshot under `select` (if given) or the last one
+    (snapshots are of the parameters' moving average when `config.ema` is set).
 
     `select` scores the model as it is (e.g. the mean return on the selection states, never the evaluation
     states). `should_stop` is polled before every step; True raises TrainingCancelled. With `checkpoint`,
@@ -97,11 +133,14 @@ def fit(
     # fused: one kernel for all tensors instead of a loop of small per-tensor updates (adapters are many).
     optimizer = torch.optim.AdamW(trainable, lr=config.learning_rate, weight_decay=0.0, fused=True)
     step = 0
+    average = _Average(trainable) if config.ema else None
     if checkpoint is not None and checkpoint.exists():
         state = torch.load(checkpoint, map_location=device, weights_only=False)
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         step = int(state["step"])
+        if average is not None:
+            average.values = [v.to(device) for v in state.get("average", average.values)]
         log.info("resumed %s at step %d", checkpoint, step)
     # A resumed run continues with fresh but reproducible batches: the seed mixes in the step.
     rng = np.random.default_rng([config.seed, step])
@@ -124,6 +163,8 @@ def fit(
         torch.nn.utils.clip_grad_norm_(trainable, config.grad_clip)
         optimizer.step()
         step += 1
+        if average is not None:
+            average.update(config.ema_decay(step))
         losses.append(value.item())
         last = step == config.steps or time.perf_counter() > deadline
         if on_event is not None and (step % config.event_every == 0 or last):
@@ -132,20 +173,27 @@ def fit(
         if checkpoint is not None and ((config.checkpoint_every and step % config.checkpoint_every == 0)
                                        or last):
             state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step}
+            if average is not None:
+                state["average"] = average.values
             write_atomically(checkpoint, lambda tmp, state=state: torch.save(state, tmp))
         if select is not None and ((config.select_every and step % config.select_every == 0) or last):
-            model.cpu().eval()
-            score = select()
+            with average.swapped_in() if average is not None else contextlib.nullcontext():
+                model.cpu().eval()
+                score = select()
+                if best is None or score > best[0]:
+                    # Only the trained tensors change: keep those, not a copy of the whole (frozen) model.
+                    best = (score, step, [p.detach().cpu().clone() for p in trainable])
             model.to(device).train(config.dropout)
             curve.append((step, score))
             if on_event is not None:
                 on_event({"step": step, "total": config.steps, "selection_score": score})
-            if best is None or score > best[0]:
-                # Only the trained tensors change: keep those, not a copy of the whole (frozen) model.
-                best = (score, step, [p.detach().cpu().clone() for p in trainable])
         if last:
             break
     model.cpu().eval()
+    if average is not None and best is None:
+        with torch.no_grad():
+            for p, value in zip(trainable, average.values, strict=True):
+                p.copy_(value)
     metrics: dict[str, Any] = {"steps": step, "seconds": time.perf_counter() - started}
     if losses:
         metrics["final_loss"] = float(np.mean(losses[-config.event_every:]))
