@@ -56,8 +56,9 @@ class FitConfig:
     """Train in train mode (dropout, drop-path); False: in eval mode, the deterministic network served."""
     ema: float = 0.0
     """Decay per step of an exponential moving average of the trained parameters (0: off). Selection
-    scores the average and the run ends holding it: one step's weights are a noisy draw, and closed-loop
-    control punishes their noise (hopper hop's selection score went 21, 32, 26, 77 at steps 300 ... 1,200)."""
+    scores the average and the run ends holding it. Measured on our fine-tuning (0.995, backbone v5, same
+    training runs): open-loop error 3-7% lower, closed-loop hopper hop 20.9 -> 22.0, stand 45.5 -> 39.9;
+    the selection scores of nearby snapshots still jumped (hop: 35, 34, 64, 4 at steps 300 ... 1,200)."""
     max_minutes: float = 0.0
     """Stop after this many minutes (a normal end: checkpointed, selected, reported); 0: no limit."""
     device: str = "cpu"
