@@ -84,6 +84,12 @@ class FitConfig:
         return min(self.ema, (1 + step) / (10 + step))
 
 
+@torch.no_grad()
+def _assign(parameters: list[nn.Parameter], values: list[torch.Tensor]) -> None:
+    for p, value in zip(parameters, values, strict=True):
+        p.copy_(value)
+
+
 class _Average:
     """An exponential moving average of some parameters, and a context that swaps it into them."""
 
@@ -97,15 +103,12 @@ class _Average:
 
     @contextlib.contextmanager
     def swapped_in(self) -> Iterator[None]:
-        with torch.no_grad():
-            current = [p.detach().clone() for p in self.parameters]
-            for p, value in zip(self.parameters, self.values, strict=True):
-                p.copy_(value)
-            try:
-                yield
-            finally:
-                for p, value in zip(self.parameters, current, strict=True):
-                    p.copy_(value)
+        current = [p.detach().clone() for p in self.parameters]
+        _assign(self.parameters, self.values)
+        try:
+            yield
+        finally:
+            _assign(self.parameters, current)
 
 
 def fit(
@@ -192,15 +195,11 @@ def fit(
             break
     model.cpu().eval()
     if average is not None and best is None:
-        with torch.no_grad():
-            for p, value in zip(trainable, average.values, strict=True):
-                p.copy_(value)
+        _assign(trainable, average.values)
     metrics: dict[str, Any] = {"steps": step, "seconds": time.perf_counter() - started}
     if losses:
         metrics["final_loss"] = float(np.mean(losses[-config.event_every:]))
     if best is not None:
-        with torch.no_grad():
-            for p, kept in zip(trainable, best[2], strict=True):
-                p.copy_(kept)
+        _assign(trainable, best[2])
         metrics.update(selected_step=best[1], selection_score=best[0], curve=curve)
     return metrics
