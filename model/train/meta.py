@@ -235,6 +235,12 @@ class MetaDataset:
         """The f_m slot of an embodiment's task-agnostic slot: numbered after the tasks' own."""
         return len(self.task_names) + embodiment
 
+    def any_task_slots(self, config: ModelConfig) -> dict[str, int]:
+        """Name -> f_m slot of every embodiment's task-agnostic slot; none unless the model has them."""
+        if config.n_task_slots <= len(self.task_names):
+            return {}
+        return {any_task_name(e): self.any_task_slot(i) for i, e in enumerate(self.embodiment_names)}
+
     def backbone(self, model: MetaController, config: ModelConfig, info: dict) -> Backbone:
         seen = {
             e: SeenEmbodiment(
@@ -244,9 +250,7 @@ class MetaDataset:
             )  # fmt: skip
             for i, e in enumerate(self.embodiment_names)
         }
-        tasks = {n: i for i, n in enumerate(self.task_names)}
-        if config.n_task_slots > len(self.task_names):
-            tasks |= {any_task_name(e): self.any_task_slot(i) for i, e in enumerate(self.embodiment_names)}
+        tasks = {n: i for i, n in enumerate(self.task_names)} | self.any_task_slots(config)
         return Backbone(model=model, config=config, hash="", embodiments=seen, tasks=tasks, info=info)
 
 
@@ -264,10 +268,9 @@ def _initialize_from(model: MetaController, backbone: Backbone, data: MetaDatase
                      if e in backbone.embodiments},
         "task": {i: backbone.tasks[t] for i, t in enumerate(data.task_names) if t in backbone.tasks},
     }  # fmt: skip
-    agnostic = model.config.n_task_slots > len(data.task_names)
-    for i, e in enumerate(data.embodiment_names) if agnostic else ():
-        if any_task_name(e) in backbone.tasks:
-            slots["task"][data.any_task_slot(i)] = backbone.tasks[any_task_name(e)]
+    for name, slot in data.any_task_slots(model.config).items():
+        if name in backbone.tasks:
+            slots["task"][slot] = backbone.tasks[name]
     kinds = adaptive_parameters(model)
     for name, param in model.named_parameters():
         if name not in kinds:
