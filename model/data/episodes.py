@@ -192,3 +192,23 @@ def negate_actions(batch: EpisodeBatch, probability: float, rng: np.random.Gener
     signs = 1.0 - 2.0 * flip.to(batch.support_actions.dtype)[:, None, None, :]
     return dataclasses.replace(batch, support_actions=batch.support_actions * signs,
                                query_actions=batch.query_actions * signs)  # fmt: skip
+
+
+def perturb_states(batch: EpisodeBatch, std: float, rng: np.random.Generator,
+                   support: bool = False) -> EpisodeBatch:
+    """Add Gaussian noise of `std` (in normalized feature units) to the query states, and with `support` to
+    the support states too (the baselines regress every window); the target actions stay the expert's.
+
+    The policy then learns to act from states near, not only on, the demonstrated ones: closed-loop, its own
+    small errors lead it there. Features that are exactly 0 (a token's absent feature, padding) stay 0. With
+    std 0 the batch and `rng` are left as they are.
+    """
+    if std <= 0.0:
+        return batch
+
+    def noisy(states: torch.Tensor) -> torch.Tensor:
+        noise = torch.from_numpy(rng.standard_normal(tuple(states.shape)).astype(np.float32) * std)
+        return torch.where(states != 0, states + noise, states)
+
+    support_states = noisy(batch.support_states) if support else batch.support_states
+    return dataclasses.replace(batch, support_states=support_states, query_states=noisy(batch.query_states))

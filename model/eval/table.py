@@ -92,6 +92,9 @@ class TableConfig:
     """Ours: dropout and drop-path in the frozen backbone while the adapter trains."""
     learning_rate: float = 1e-3
     """Ours (adapter) and FS-DT (from scratch)."""
+    state_noise: float = FinetuneConfig.state_noise
+    """Every method: std of Gaussian noise on the normalized states of the windows it regresses (ours: the
+    query windows; the baselines: all), the actions kept (0: off; `perturb_states`)."""
     ema: float = 0.0
     """Every method: decay of a moving average of the trained parameters, which selection scores and the
     run keeps (0: off; `FitConfig.ema`)."""
@@ -124,6 +127,8 @@ class TableConfig:
             raise InvalidInputError(f"train_seeds must be a positive integer, got {self.train_seeds!r}")
         if self.eval_episodes < 0:
             raise InvalidInputError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
+        if not 0.0 <= self.state_noise <= 10.0:
+            raise InvalidInputError(f"state_noise must be in [0, 10], got {self.state_noise!r}")
 
     @property
     def method_ids(self) -> tuple[str, ...]:
@@ -194,8 +199,8 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
                 "demos": "sha256-" + demos.hexdigest()[:32],
                 "steps": config.steps, "batch_size": config.batch_size, "select_every": config.select_every,
                 "eval_seeds": list(seeds), "weights": weights}  # fmt: skip
-    if config.ema:  # absent when off, so that the cells cached before it existed stay valid
-        settings["ema"] = config.ema
+    # Absent when off, so that the cells cached before these options existed stay valid.
+    settings |= {name: getattr(config, name) for name in ("ema", "state_noise") if getattr(config, name)}
     if method == "ours":
         settings.update(learning_rate=config.learning_rate, query_windows=_query_windows(config),
                         support_windows=config.support_windows, dropout=config.dropout)  # fmt: skip
@@ -222,16 +227,18 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
         finetune_config = FinetuneConfig(steps=config.steps, learning_rate=config.learning_rate,
                                          batch_size=_query_windows(config), seed=config.seed,
                                          support_windows=config.support_windows, dropout=config.dropout,
-                                         select_every=config.select_every, ema=config.ema)  # fmt: skip
+                                         select_every=config.select_every, ema=config.ema,
+                                         state_noise=config.state_noise)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
         return task_runtime(backbone, adapter, task, demos).new_policy(), dict(adapter.metadata["metrics"])
     if method == "fsdt":
         return train_fsdt(spec, demos, FSDTConfig(), _fit_config(config, config.learning_rate),
-                          select=chosen, on_event=on_event)  # fmt: skip
+                          select=chosen, on_event=on_event, state_noise=config.state_noise)  # fmt: skip
     return finetune_metamorph(sources.metamorph, spec, demos,
                               _fit_config(config, config.metamorph_learning_rate),
-                              mode=config.metamorph_mode, select=chosen, on_event=on_event)  # fmt: skip
+                              mode=config.metamorph_mode, select=chosen, on_event=on_event,
+                              state_noise=config.state_noise)  # fmt: skip
 
 
 def _summarize(runs: list[dict[str, Any]], seeds: list[int], settings: dict[str, Any]) -> dict[str, Any]:

@@ -19,7 +19,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from metacontroller.model.data.episodes import Demo, EpisodeShape, sample_episodes, tokenize
+from metacontroller.model.data.episodes import (
+    Demo,
+    EpisodeShape,
+    perturb_states,
+    sample_episodes,
+    tokenize,
+)
 from metacontroller.model.embodiment import EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.nn.adapters import extract_adapter, freeze_shared, model_for_new_slot
@@ -56,6 +62,8 @@ class FinetuneConfig:
     ema: float = 0.0
     """Decay of a moving average of the adapter's parameters, which selection scores and the adapter
     holds (0: off; `FitConfig.ema`)."""
+    state_noise: float = 0.0
+    """Std of Gaussian noise on the query windows' normalized states, the actions kept (0: off)."""
     dropout: bool = False
     """Dropout and drop-path in the frozen backbone while the adapter trains. Off, the adapter fits the
     network that serving runs: the final loss fell 1.5-3.3x on all 8 held-out tasks (hopper-stand, 1,200
@@ -66,6 +74,8 @@ class FinetuneConfig:
             raise InvalidInputError(f"steps must be a positive integer, got {self.steps!r}")
         if not 0.0 < self.learning_rate <= 1.0:
             raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
+        if not 0.0 <= self.state_noise <= 10.0:
+            raise InvalidInputError(f"state_noise must be in [0, 10], got {self.state_noise!r}")
         for name in ("batch_size", "support_windows"):
             value = getattr(self, name)
             if not isinstance(value, int) or not 1 <= value <= 256:
@@ -146,7 +156,7 @@ def finetune(
                          history=backbone.config.history, pack_tokens=spec.num_tokens)  # fmt: skip
 
     def sample(rng: np.random.Generator) -> EpisodeBatch:
-        return sample_episodes([data], [0], [0], shape, rng)
+        return perturb_states(sample_episodes([data], [0], [0], shape, rng), config.state_noise, rng)
 
     torch.manual_seed(config.seed)  # fresh slots are drawn from torch's global generator
     probe = np.random.default_rng(config.seed + 1)  # fixed windows: every candidate sees the same ones

@@ -15,7 +15,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from metacontroller.model.data.episodes import Demo, EpisodeShape, sample_episodes, tokenize
+from metacontroller.model.data.episodes import Demo, EpisodeShape, perturb_states, sample_episodes, tokenize
 from metacontroller.model.embodiment import TOKEN_FEATURES, EmbodimentSpec, Normalizer
 from metacontroller.model.eval.baselines.common import TokenController
 from metacontroller.model.nn.bc import bc_loss, windows
@@ -83,9 +83,11 @@ def train_fsdt(
     fit_config: FitConfig,
     select: Callable[[FSDTController], float] | None = None,
     on_event: Callable[[dict[str, Any]], None] | None = None,
+    state_noise: float = 0.0,
 ) -> tuple[FSDTController, dict[str, Any]]:
     """Behaviour-clone FS-DT on `demos` (normalizer fitted on them); with `select` (mean return on the
-    selection states), keep the best snapshot. Returns the controller and training metrics."""
+    selection states), keep the best snapshot; `state_noise`: `perturb_states` on every window. Returns the
+    controller and training metrics."""
     data = tokenize(spec, demos)
     torch.manual_seed(fit_config.seed)
     model = FSDT(config, spec.num_tokens)
@@ -94,7 +96,8 @@ def train_fsdt(
     B = fit_config.batch_size
 
     def sample(rng):
-        return sample_episodes([data] * B, [0] * B, [0] * B, shape, rng)
+        batch = sample_episodes([data] * B, [0] * B, [0] * B, shape, rng)
+        return perturb_states(batch, state_noise, rng, support=True)
 
     def loss(batch):
         states, actions, valid = windows(batch)

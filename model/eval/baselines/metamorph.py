@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from metacontroller.model.data.episodes import Demo, EpisodeShape, sample_episodes, tokenize
+from metacontroller.model.data.episodes import Demo, EpisodeShape, perturb_states, sample_episodes, tokenize
 from metacontroller.model.embodiment import EmbodimentSpec, Normalizer
 from metacontroller.model.eval.baselines.common import TokenController
 from metacontroller.model.nn.batch import EpisodeBatch
@@ -51,11 +51,12 @@ def finetune_metamorph(
     mode: FinetuneMode = "full",
     select: Callable[[MetaMorphController], float] | None = None,
     on_event: Callable[[dict[str, Any]], None] | None = None,
+    state_noise: float = 0.0,
 ) -> tuple[MetaMorphController, dict[str, Any]]:
     """Fine-tune a copy of the meta-trained model on `demos` with our fine-tuning's sampler and batch.
 
     A seen embodiment keeps its meta-training normalizer (the one the model learned with); an unseen one
-    gets one fitted on the demos, as our fine-tuning does.
+    gets one fitted on the demos, as our fine-tuning does. `state_noise`: `perturb_states` on every window.
     """
     seen = checkpoint.normalizers.get(spec.name)
     normalizer = Normalizer.from_dict(seen) if seen else None
@@ -68,7 +69,8 @@ def finetune_metamorph(
     shape, B = EpisodeShape(), fit_config.batch_size
 
     def sample(rng: np.random.Generator) -> EpisodeBatch:
-        return sample_episodes([data] * B, [0] * B, [0] * B, shape, rng)
+        batch = sample_episodes([data] * B, [0] * B, [0] * B, shape, rng)
+        return perturb_states(batch, state_noise, rng, support=True)
 
     controller = MetaMorphController(model, spec, normalizer or Normalizer.from_dict(data.normalizer))
     metrics = fit(model, model.parameters(), sample, model.loss, fit_config,

@@ -1,9 +1,16 @@
-"""Episode sampling on synthetic tokens: support/query disjointness, row shapes, action negation."""
+"""Episode sampling on synthetic tokens: support/query disjointness, row shapes, action negation, state
+noise."""
 
 import numpy as np
 import torch
 
-from metacontroller.model.data.episodes import EpisodeShape, TokenizedTask, negate_actions, sample_episodes
+from metacontroller.model.data.episodes import (
+    EpisodeShape,
+    TokenizedTask,
+    negate_actions,
+    perturb_states,
+    sample_episodes,
+)
 
 
 def coded_task(trajectories: int = 5, steps: int = 40, tokens: int = 3) -> TokenizedTask:
@@ -43,3 +50,21 @@ def test_negate_actions_flips_a_token_in_support_and_query_alike():
     assert (half.support_actions * support_sign[:, None, None, :] == batch.support_actions).all()
     assert 0.35 < (support_sign[real] < 0).float().mean() < 0.65
     assert torch.equal(half.support_states, batch.support_states)
+
+
+def test_state_noise_moves_only_the_states_that_are_present():
+    task = coded_task()
+    batch = sample_episodes([task] * 64, [0] * 64, [0] * 64, EpisodeShape(), np.random.default_rng(0))
+    assert perturb_states(batch, 0.0, np.random.default_rng(1)) is batch
+    for support in (False, True):
+        noisy = perturb_states(batch, 0.1, np.random.default_rng(1), support=support)
+        moved = ("query_states", "support_states") if support else ("query_states",)
+        for name in ("support_states", "support_actions", "query_states", "query_actions"):
+            before, after = getattr(batch, name), getattr(noisy, name)
+            if name not in moved:
+                assert torch.equal(after, before)
+                continue
+            present = before != 0  # packing pads the 10-token rows past 3 x 3 tokens with zeros
+            assert not present.all() and present.any()
+            change = after - before
+            assert (change[~present] == 0).all() and 0.09 < float(change[present].std()) < 0.11

@@ -91,6 +91,8 @@ def test_cancel_and_bad_inputs(tiny_backbone):
         FinetuneConfig(steps=0)
     with pytest.raises(InvalidInputError, match="support_windows must be an integer in"):
         FinetuneConfig(support_windows=0)
+    with pytest.raises(InvalidInputError, match="state_noise must be in"):
+        FinetuneConfig(state_noise=-0.1)
     with pytest.raises(InvalidInputError, match="differs from the backbone's rank"):
         finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(lora_rank=16))
 
