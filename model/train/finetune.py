@@ -63,7 +63,10 @@ class FinetuneConfig:
     """Decay of a moving average of the adapter's parameters, which selection scores and the adapter
     holds (0: off; `FitConfig.ema`)."""
     state_noise: float = 0.0
-    """Std of Gaussian noise on the query windows' normalized states, the actions kept (0: off)."""
+    """Std of Gaussian noise on the query windows' normalized states, the actions kept (0: off;
+    `perturb_states`). Three training seeds on backbone v6 (results/README.md): 0.02 and 0.05 raised
+    hopper hop 25 -> 38 and stand 27 -> 36 / 47 but lowered hop-backwards and reacher-four easy; the
+    five-task average moved 29.1 -> 30.7 / 30.8, so it stays off."""
     dropout: bool = False
     """Dropout and drop-path in the frozen backbone while the adapter trains. Off, the adapter fits the
     network that serving runs: the final loss fell 1.5-3.3x on all 8 held-out tasks (hopper-stand, 1,200
