@@ -31,6 +31,7 @@ from metacontroller.model.eval.fewshot import demo_ids, demonstrations, finetune
 from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
 from metacontroller.model.eval.rollout import Controller, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
+from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.finetune import FinetuneConfig
 from metacontroller.model.train.loop import FitConfig
 from metacontroller.model.train.metamorph import MetaMorphCheckpoint
@@ -92,9 +93,10 @@ class TableConfig:
     """Ours: dropout and drop-path in the frozen backbone while the adapter trains."""
     learning_rate: float = 1e-3
     """Ours (adapter) and FS-DT (from scratch)."""
-    state_noise: float = FinetuneConfig.state_noise
+    state_noise: tuple[float, ...] = (FinetuneConfig.state_noise,)
     """Every method: std of Gaussian noise on the normalized states of the windows it regresses (ours: the
-    query windows; the baselines: all), the actions kept (0: off; `perturb_states`)."""
+    query windows; the baselines: all), the actions kept (0: off; `perturb_states`). With several levels,
+    a training run trains once at each and keeps the one with the best selection score."""
     ema: float = 0.0
     """Every method: decay of a moving average of the trained parameters, which selection scores and the
     run keeps (0: off; `FitConfig.ema`)."""
@@ -127,8 +129,10 @@ class TableConfig:
             raise InvalidInputError(f"train_seeds must be a positive integer, got {self.train_seeds!r}")
         if self.eval_episodes < 0:
             raise InvalidInputError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
-        if not 0.0 <= self.state_noise <= 10.0:
-            raise InvalidInputError(f"state_noise must be in [0, 10], got {self.state_noise!r}")
+        if not self.state_noise or not all(0.0 <= level <= 10.0 for level in self.state_noise):
+            raise InvalidInputError(f"state_noise must be levels in [0, 10], got {self.state_noise!r}")
+        if len(self.state_noise) > 1 and not self.select_every:
+            raise InvalidInputError("several state_noise levels need select_every > 0: selection picks one")
 
     @property
     def method_ids(self) -> tuple[str, ...]:
@@ -200,7 +204,8 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
                 "steps": config.steps, "batch_size": config.batch_size, "select_every": config.select_every,
                 "eval_seeds": list(seeds), "weights": weights}  # fmt: skip
     # Absent when off, so that the cells cached before these options existed stay valid.
-    settings |= {name: getattr(config, name) for name in ("ema", "state_noise") if getattr(config, name)}
+    noise = config.state_noise[0] if len(config.state_noise) == 1 else list(config.state_noise)
+    settings |= {name: value for name, value in (("ema", config.ema), ("state_noise", noise)) if value}
     if method == "ours":
         settings.update(learning_rate=config.learning_rate, query_windows=_query_windows(config),
                         support_windows=config.support_windows, dropout=config.dropout)  # fmt: skip
@@ -213,7 +218,24 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
 
 def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_dir: Path,
            on_event: Callable[[dict[str, Any]], None]) -> tuple[Controller, dict[str, Any]]:
-    """One few-shot training run: the trained method's controller and its training metrics."""
+    """One few-shot training run: the trained method's controller and its training metrics. With several
+    state-noise levels, the level whose training has the best selection score (never the evaluation
+    states) wins; ours keeps that adapter."""
+    runs = [(level, *_train_at(method, task, replace(config, state_noise=(level,)), sources, on_event))
+            for level in config.state_noise]  # fmt: skip
+    level, controller, metrics, adapter = max(runs, key=lambda run: run[2].get("selection_score", 0.0))
+    if adapter is not None:
+        adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
+    if len(runs) > 1:
+        metrics |= {"state_noise": level,
+                    "state_noise_selection": {str(r[0]): r[2]["selection_score"] for r in runs}}  # fmt: skip
+    return controller, metrics
+
+
+def _train_at(method: str, task: str, config: TableConfig, sources: _Sources,
+              event: Callable[[dict[str, Any]], None]) -> tuple[Controller, dict[str, Any], Adapter | None]:
+    """One few-shot training run at the config's one state-noise level; ours also returns its adapter."""
+    (state_noise,) = config.state_noise
     demos = demonstrations(task, demo_ids(config.shots))
     spec = embodiment_spec(TASKS[task].embodiment)
     selection = load_splits().selection_seeds
@@ -228,17 +250,20 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
                                          batch_size=_query_windows(config), seed=config.seed,
                                          support_windows=config.support_windows, dropout=config.dropout,
                                          select_every=config.select_every, ema=config.ema,
-                                         state_noise=config.state_noise)  # fmt: skip
-        adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
-        adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
-        return task_runtime(backbone, adapter, task, demos).new_policy(), dict(adapter.metadata["metrics"])
+                                         state_noise=state_noise)  # fmt: skip
+        adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=event)
+        policy = task_runtime(backbone, adapter, task, demos).new_policy()
+        return policy, dict(adapter.metadata["metrics"]), adapter
     if method == "fsdt":
-        return train_fsdt(spec, demos, FSDTConfig(), _fit_config(config, config.learning_rate),
-                          select=chosen, on_event=on_event, state_noise=config.state_noise)  # fmt: skip
-    return finetune_metamorph(sources.metamorph, spec, demos,
-                              _fit_config(config, config.metamorph_learning_rate),
-                              mode=config.metamorph_mode, select=chosen, on_event=on_event,
-                              state_noise=config.state_noise)  # fmt: skip
+        fit_config = _fit_config(config, config.learning_rate)
+        controller, metrics = train_fsdt(spec, demos, FSDTConfig(), fit_config, select=chosen,
+                                         on_event=event, state_noise=state_noise)  # fmt: skip
+        return controller, metrics, None
+    controller, metrics = finetune_metamorph(sources.metamorph, spec, demos,
+                                             _fit_config(config, config.metamorph_learning_rate),
+                                             mode=config.metamorph_mode, select=chosen, on_event=event,
+                                             state_noise=state_noise)  # fmt: skip
+    return controller, metrics, None
 
 
 def _summarize(runs: list[dict[str, Any]], seeds: list[int], settings: dict[str, Any]) -> dict[str, Any]:

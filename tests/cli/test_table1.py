@@ -85,3 +85,18 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     means = [run["normalized_mean"] for run in cell["runs"]]
     assert cell["train_seeds"] == [0, 1] and math.isclose(cell["normalized_mean"], sum(means) / 2)
     assert "2 training run(s) per cell, ± over the runs" in (results / "table1-5shot.md").read_text()
+
+    # Several state-noise levels: each run trains at every level and keeps the best on the selection states.
+    swept = results / "swept"
+    swept_args = ("table1", "--methods", "ours,fsdt", "--tasks", "reacher_four-easy", "--backbone", "random",
+                  "--steps", "2", "--select-every", "2", "--eval-episodes", "1", "--state-noise", "0", "0.1",
+                  "--results", str(swept), "--threads", "1")  # fmt: skip
+    out = metacontroller(*swept_args, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    table = json.loads((swept / "table1-5shot.json").read_text())
+    for row in table["methods"].values():
+        train = row["tasks"]["reacher_four-easy"]["runs"][0]["train"]
+        scores = train["state_noise_selection"]
+        assert set(scores) == {"0.0", "0.1"} and train["selection_score"] == max(scores.values())
+        assert scores[str(train["state_noise"])] == train["selection_score"]
+    assert (swept / "table1-5shot" / "ours" / "reacher_four-easy-0.safetensors").exists()
