@@ -11,6 +11,8 @@ import sys
 
 import tyro
 
+from metacontroller.model.errors import InvalidInputError
+
 COMMANDS = {
     "serve": "Run the REST + gRPC server.",
     "quickstart": "Serve, fine-tune a held-out robot from 5 demos, drive it, print score and latency.",
@@ -51,5 +53,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"metacontroller: unknown command {command!r}\n\n{_usage()}", file=sys.stderr)
             return 2
         raise
-    args = tyro.cli(module.Args, args=argv[1:], prog=f"metacontroller {command}", description=module.__doc__)
-    return int(module.run(args) or 0)
+    try:
+        args = tyro.cli(module.Args, args=argv[1:], prog=f"metacontroller {command}",
+                        description=module.__doc__)  # fmt: skip
+        return int(module.run(args) or 0)
+    except InvalidInputError as e:  # bad flags or input files: the message, not a traceback
+        print(f"metacontroller {command}: error: {e.message}", file=sys.stderr)
+        return 2

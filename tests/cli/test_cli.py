@@ -24,6 +24,12 @@ def test_unknown_command_fails_with_usage():
     assert out.returncode == 2 and "unknown command 'nope'" in out.stderr
 
 
+def test_invalid_flags_fail_with_the_reason_not_a_traceback():
+    out = metacontroller("table1", "--state-noise", "0", "0.1", "--select-every", "0")
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "metacontroller table1: error: several state_noise levels need select_every > 0" in out.stderr
+
+
 def test_suite_list_json():
     out = metacontroller("suite", "list", "--json")
     assert out.returncode == 0, out.stderr
