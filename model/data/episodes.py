@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 import torch
 
-from metacontroller.model.errors import InvalidDataError
+from metacontroller.model.errors import InvalidDataError, InvalidInputError
 from metacontroller.model.nn.batch import PAD, EpisodeBatch
 
 if TYPE_CHECKING:
@@ -192,6 +192,16 @@ def negate_actions(batch: EpisodeBatch, probability: float, rng: np.random.Gener
     signs = 1.0 - 2.0 * flip.to(batch.support_actions.dtype)[:, None, None, :]
     return dataclasses.replace(batch, support_actions=batch.support_actions * signs,
                                query_actions=batch.query_actions * signs)  # fmt: skip
+
+
+MAX_STATE_NOISE = 10.0
+"""Normalized features have std ~1: noise beyond this is a typo, not a setting."""
+
+
+def check_state_noise(std: float) -> None:
+    """Raise InvalidInputError unless `std` is a usable `perturb_states` level."""
+    if not 0.0 <= std <= MAX_STATE_NOISE:
+        raise InvalidInputError(f"state_noise must be in [0, {MAX_STATE_NOISE:g}], got {std!r}")
 
 
 def perturb_states(batch: EpisodeBatch, std: float, rng: np.random.Generator,

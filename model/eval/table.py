@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from metacontroller.model.atomic import write_atomically
-from metacontroller.model.data.episodes import EpisodeShape
+from metacontroller.model.data.episodes import EpisodeShape, check_state_noise
 from metacontroller.model.data.splits import load_splits
 from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.errors import InvalidInputError
@@ -129,8 +129,10 @@ class TableConfig:
             raise InvalidInputError(f"train_seeds must be a positive integer, got {self.train_seeds!r}")
         if self.eval_episodes < 0:
             raise InvalidInputError(f"eval_episodes must be >= 0, got {self.eval_episodes!r}")
-        if not self.state_noise or not all(0.0 <= level <= 10.0 for level in self.state_noise):
-            raise InvalidInputError(f"state_noise must be levels in [0, 10], got {self.state_noise!r}")
+        if not self.state_noise:
+            raise InvalidInputError("state_noise needs at least one level")
+        for level in self.state_noise:
+            check_state_noise(level)
         if len(self.state_noise) > 1 and not self.select_every:
             raise InvalidInputError("several state_noise levels need select_every > 0: selection picks one")
 

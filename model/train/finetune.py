@@ -22,6 +22,7 @@ import torch
 from metacontroller.model.data.episodes import (
     Demo,
     EpisodeShape,
+    check_state_noise,
     perturb_states,
     sample_episodes,
     tokenize,
@@ -77,8 +78,7 @@ class FinetuneConfig:
             raise InvalidInputError(f"steps must be a positive integer, got {self.steps!r}")
         if not 0.0 < self.learning_rate <= 1.0:
             raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
-        if not 0.0 <= self.state_noise <= 10.0:
-            raise InvalidInputError(f"state_noise must be in [0, 10], got {self.state_noise!r}")
+        check_state_noise(self.state_noise)
         for name in ("batch_size", "support_windows"):
             value = getattr(self, name)
             if not isinstance(value, int) or not 1 <= value <= 256:

@@ -23,7 +23,15 @@ import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
 from metacontroller.model.atomic import write_atomically
-from metacontroller.model.data.episodes import EpisodeShape, TokenizedTask, negate_actions, sample_episodes
+from metacontroller.model.data.episodes import (
+    EpisodeShape,
+    TokenizedTask,
+    check_state_noise,
+    negate_actions,
+    perturb_states,
+    sample_episodes,
+)
+from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
 from metacontroller.model.weights import Backbone, SeenEmbodiment, any_task_name
@@ -69,6 +77,9 @@ class TrainConfig:
     task of a similar robot may start from that slot. 0: no such slots. With 0.5 the slot inferred training
     tasks from 5 demos nearly as well as their own slots, yet few-shot scores on the hopper tasks fell
     (README, v4), so it is off by default."""
+    state_noise: float = 0.0
+    """Std of Gaussian noise on the query states (`episodes.perturb_states`), so that the shared weights, not
+    only a few-shot adapter, learn to act near the demonstrated states. 0: off."""
     tasks: tuple[str, ...] = ()
     """Training tasks to use (default: every training task that has data)."""
     datasets: Path | None = None
@@ -92,6 +103,12 @@ class TrainConfig:
     """Also write the final backbone here (e.g. model/weights/shipped)."""
     half: bool = False
     """Export the backbone in float16 (half the size; serving upcasts)."""
+
+    def __post_init__(self) -> None:
+        for name in ("negate_actions", "any_task"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise InvalidInputError(f"{name} is a probability in [0, 1], got {getattr(self, name)!r}")
+        check_state_noise(self.state_noise)
 
     def model_config(self, n_embodiments: int, n_tasks: int) -> ModelConfig:
         if self.any_task > 0.0:
@@ -345,7 +362,8 @@ def train(config: TrainConfig) -> Backbone:
         for group in optimizer.param_groups:
             group["lr"] = lr
         batch = data.sample(config.batch_size, shape, rng, config.any_task)
-        batch = negate_actions(batch, config.negate_actions, rng).to(device)
+        batch = negate_actions(batch, config.negate_actions, rng)
+        batch = perturb_states(batch, config.state_noise, rng).to(device)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
             loss = trained(batch)
         optimizer.zero_grad(set_to_none=True)

@@ -9,6 +9,7 @@ import pytest
 from support.demos import write_dataset
 
 from metacontroller.model.data.episodes import EpisodeShape
+from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.train.meta import TrainConfig, learning_rate, train
 from metacontroller.model.weights import Backbone
 
@@ -38,8 +39,17 @@ def test_schedule_warms_up_then_decays_to_zero():
     assert learning_rate(100, config) == 0.0
 
 
+@pytest.mark.parametrize(
+    ("name", "value"), [("negate_actions", 1.5), ("any_task", -0.1), ("state_noise", 11.0)]
+)
+def test_config_rejects_out_of_range_settings(name, value):
+    with pytest.raises(InvalidInputError, match=name):
+        TrainConfig(**{name: value})
+
+
 def test_train_exports_a_loadable_backbone_and_resumes(tmp_path, datasets):
-    backbone = train(tiny(tmp_path, datasets, export=tmp_path / "export", negate_actions=0.5))
+    config = tiny(tmp_path, datasets, export=tmp_path / "export", negate_actions=0.5, state_noise=0.05)
+    backbone = train(config)
     assert sorted(backbone.tasks) == sorted(TASKS) and set(backbone.embodiments) == {
         "pendulum",
         "cartpole",
@@ -48,6 +58,7 @@ def test_train_exports_a_loadable_backbone_and_resumes(tmp_path, datasets):
     loaded = Backbone.load(tmp_path / "export")
     assert loaded.hash == backbone.hash and loaded.info["dataset_hash"].startswith("sha256-")
     assert loaded.info["train_config"]["negate_actions"] == "0.5"
+    assert loaded.info["train_config"]["state_noise"] == "0.05"
     rows = list(csv.DictReader((tmp_path / "run" / "metrics.csv").open()))
     assert [int(r["step"]) for r in rows] == [2, 4]
     # A second run with more steps resumes from the checkpoint instead of starting over.
