@@ -79,7 +79,9 @@ class TrainConfig:
     (README, v4), so it is off by default."""
     state_noise: float = 0.0
     """Std of Gaussian noise on the query states (`episodes.perturb_states`), so that the shared weights, not
-    only a few-shot adapter, learn to act near the demonstrated states. 0: off."""
+    only a few-shot adapter, learn to act near the demonstrated states. v6 continued with 0.03 traded hopper
+    hop for stand few-shot and did no better closed-loop on its own training tasks (results/README.md,
+    thirteenth session), so it is off by default."""
     tasks: tuple[str, ...] = ()
     """Training tasks to use (default: every training task that has data)."""
     datasets: Path | None = None
