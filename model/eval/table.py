@@ -22,8 +22,10 @@ import torch
 
 from metacontroller.model.atomic import write_atomically
 from metacontroller.model.data.episodes import EpisodeShape, check_state_noise
+from metacontroller.model.data.format import Trajectory
 from metacontroller.model.data.splits import load_splits
 from metacontroller.model.data.store import TaskDataset
+from metacontroller.model.embodiment import EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.eval.baselines.fsdt import FSDTConfig, train_fsdt
 from metacontroller.model.eval.baselines.metamorph import FinetuneMode, finetune_metamorph
@@ -223,7 +225,16 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
     """One few-shot training run: the trained method's controller and its training metrics. With several
     state-noise levels, the level whose training has the best selection score (never the evaluation
     states) wins; ours keeps that adapter."""
-    runs = [(level, *_train_at(method, task, replace(config, state_noise=(level,)), sources, on_event))
+    demos = demonstrations(task, demo_ids(config.shots))
+    spec = embodiment_spec(TASKS[task].embodiment)
+    selection = load_splits().selection_seeds
+
+    def select(controller: Controller) -> float:
+        return rollout(task, controller, selection).mean
+
+    chosen = select if config.select_every else None
+    runs = [(level, *_train_at(method, task, replace(config, state_noise=(level,)), sources, demos, spec,
+                               chosen, on_event))
             for level in config.state_noise]  # fmt: skip
     level, controller, metrics, adapter = max(runs, key=lambda run: run[2].get("selection_score", 0.0))
     if adapter is not None:
@@ -234,18 +245,12 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
     return controller, metrics
 
 
-def _train_at(method: str, task: str, config: TableConfig, sources: _Sources,
+def _train_at(method: str, task: str, config: TableConfig, sources: _Sources, demos: list[Trajectory],
+              spec: EmbodimentSpec, chosen: Callable[[Controller], float] | None,
               event: Callable[[dict[str, Any]], None]) -> tuple[Controller, dict[str, Any], Adapter | None]:
-    """One few-shot training run at the config's one state-noise level; ours also returns its adapter."""
+    """One few-shot training run at the config's one state-noise level, on the task's `demos`, selecting
+    with `chosen` (None: no selection); ours also returns its adapter."""
     (state_noise,) = config.state_noise
-    demos = demonstrations(task, demo_ids(config.shots))
-    spec = embodiment_spec(TASKS[task].embodiment)
-    selection = load_splits().selection_seeds
-
-    def select(controller: Controller) -> float:
-        return rollout(task, controller, selection).mean
-
-    chosen = select if config.select_every else None
     if method == "ours":
         backbone = sources.backbone
         finetune_config = FinetuneConfig(steps=config.steps, learning_rate=config.learning_rate,
