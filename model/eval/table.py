@@ -5,12 +5,15 @@ baselines: their own training), select snapshots on the selection states, report
 evaluation states and its normalized score. A cell repeats this for `train_seeds` training seeds and
 reports their mean. Every finished training run is cached in RESULTS/table1-<k>shot/<method>/<task>.json
 together with the settings and weights that produced it, so an interrupted run resumes, more seeds add to
-the runs already there, and a run with other settings recomputes. The table itself is written as
+the runs already there, and a run with other settings recomputes. Several state-noise levels make a cell of
+each level's cached runs (<method>/state-noise-<level>/<task>.json): each seed keeps the level with the best
+selection score, so adding a level trains only that level. The table itself is written as
 RESULTS/table1-<k>shot.json and .md.
 """
 
 import hashlib
 import json
+import shutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from datetime import UTC, datetime
@@ -22,10 +25,8 @@ import torch
 
 from metacontroller.model.atomic import write_atomically
 from metacontroller.model.data.episodes import EpisodeShape, check_state_noise
-from metacontroller.model.data.format import Trajectory
 from metacontroller.model.data.splits import load_splits
 from metacontroller.model.data.store import TaskDataset
-from metacontroller.model.embodiment import EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.eval.baselines.fsdt import FSDTConfig, train_fsdt
 from metacontroller.model.eval.baselines.metamorph import FinetuneMode, finetune_metamorph
@@ -33,7 +34,6 @@ from metacontroller.model.eval.fewshot import demo_ids, demonstrations, finetune
 from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
 from metacontroller.model.eval.rollout import Controller, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
-from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.finetune import FinetuneConfig
 from metacontroller.model.train.loop import FitConfig
 from metacontroller.model.train.metamorph import MetaMorphCheckpoint
@@ -98,7 +98,7 @@ class TableConfig:
     state_noise: tuple[float, ...] = (FinetuneConfig.state_noise,)
     """Every method: std of Gaussian noise on the normalized states of the windows it regresses (ours: the
     query windows; the baselines: all), the actions kept (0: off; `perturb_states`). With several levels,
-    a training run trains once at each and keeps the one with the best selection score."""
+    each training seed trains (or reuses) a run at each and keeps the one with the best selection score."""
     ema: float = 0.0
     """Every method: decay of a moving average of the trained parameters, which selection scores and the
     run keeps (0: off; `FitConfig.ema`)."""
@@ -222,35 +222,10 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
 
 def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_dir: Path,
            on_event: Callable[[dict[str, Any]], None]) -> tuple[Controller, dict[str, Any]]:
-    """One few-shot training run: the trained method's controller and its training metrics. With several
-    state-noise levels, the level whose training has the best selection score (never the evaluation
-    states) wins; ours keeps that adapter."""
-    demos = demonstrations(task, demo_ids(config.shots))
-    spec = embodiment_spec(TASKS[task].embodiment)
-    selection = load_splits().selection_seeds
-
-    def select(controller: Controller) -> float:
-        return rollout(task, controller, selection).mean
-
-    chosen = select if config.select_every else None
-    runs = [(level, *_train_at(method, task, replace(config, state_noise=(level,)), sources, demos, spec,
-                               chosen, on_event))
-            for level in config.state_noise]  # fmt: skip
-    level, controller, metrics, adapter = max(runs, key=lambda run: run[2].get("selection_score", 0.0))
-    if adapter is not None:
-        adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
-    if len(runs) > 1:
-        metrics |= {"state_noise": level,
-                    "state_noise_selection": {str(r[0]): r[2]["selection_score"] for r in runs}}  # fmt: skip
-    return controller, metrics
-
-
-def _train_at(method: str, task: str, config: TableConfig, sources: _Sources, demos: list[Trajectory],
-              spec: EmbodimentSpec, chosen: Callable[[Controller], float] | None,
-              event: Callable[[dict[str, Any]], None]) -> tuple[Controller, dict[str, Any], Adapter | None]:
-    """One few-shot training run at the config's one state-noise level, on the task's `demos`, selecting
-    with `chosen` (None: no selection); ours also returns its adapter."""
+    """One few-shot training run at the config's one state-noise level: the trained method's controller and
+    its training metrics. Ours saves its adapter in `cell_dir`."""
     (state_noise,) = config.state_noise
+    demos = demonstrations(task, demo_ids(config.shots))
     if method == "ours":
         backbone = sources.backbone
         finetune_config = FinetuneConfig(steps=config.steps, learning_rate=config.learning_rate,
@@ -258,19 +233,22 @@ def _train_at(method: str, task: str, config: TableConfig, sources: _Sources, de
                                          support_windows=config.support_windows, dropout=config.dropout,
                                          select_every=config.select_every, ema=config.ema,
                                          state_noise=state_noise)  # fmt: skip
-        adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=event)
-        policy = task_runtime(backbone, adapter, task, demos).new_policy()
-        return policy, dict(adapter.metadata["metrics"]), adapter
+        adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
+        adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
+        return task_runtime(backbone, adapter, task, demos).new_policy(), dict(adapter.metadata["metrics"])
+    spec = embodiment_spec(TASKS[task].embodiment)
+    selection = load_splits().selection_seeds
+
+    def select(controller: Controller) -> float:
+        return rollout(task, controller, selection).mean
+
+    chosen = select if config.select_every else None
     if method == "fsdt":
-        fit_config = _fit_config(config, config.learning_rate)
-        controller, metrics = train_fsdt(spec, demos, FSDTConfig(), fit_config, select=chosen,
-                                         on_event=event, state_noise=state_noise)  # fmt: skip
-        return controller, metrics, None
-    controller, metrics = finetune_metamorph(sources.metamorph, spec, demos,
-                                             _fit_config(config, config.metamorph_learning_rate),
-                                             mode=config.metamorph_mode, select=chosen, on_event=event,
-                                             state_noise=state_noise)  # fmt: skip
-    return controller, metrics, None
+        return train_fsdt(spec, demos, FSDTConfig(), _fit_config(config, config.learning_rate), select=chosen,
+                          on_event=on_event, state_noise=state_noise)  # fmt: skip
+    fit_config = _fit_config(config, config.metamorph_learning_rate)
+    return finetune_metamorph(sources.metamorph, spec, demos, fit_config, mode=config.metamorph_mode,
+                              select=chosen, on_event=on_event, state_noise=state_noise)  # fmt: skip
 
 
 def _summarize(runs: list[dict[str, Any]], seeds: list[int], settings: dict[str, Any]) -> dict[str, Any]:
@@ -325,6 +303,38 @@ def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, s
     return _summarize([runs[k] for k in config.training_seeds], seeds, settings)
 
 
+def _task_cell(method: str, task: str, config: TableConfig, sources: _Sources, weights: str,
+               seeds: list[int], event: Callable[[dict[str, Any]], None]) -> dict[str, Any]:
+    """One cell. With several state-noise levels, each level's runs are a cell of their own, cached in
+    <method>/state-noise-<level>/, and each training seed keeps the level whose run has the best selection
+    score (never the evaluation states); ours' kept adapter is copied to <method>/."""
+    cell_dir = config.results / config.name / method
+
+    def settings(config: TableConfig) -> dict[str, Any]:
+        return json.loads(json.dumps(_settings(config, method, task, weights, tuple(seeds))))
+
+    if len(config.state_noise) == 1:
+        path = cell_dir / f"{task}.json"
+        return _cell_runs(method, task, config, sources, seeds, path, settings(config), event)
+    levels = {}
+    for level in config.state_noise:
+        single = replace(config, state_noise=(level,))
+        path = cell_dir / f"state-noise-{level}" / f"{task}.json"
+        levels[level] = {r["seed"]: r for r in _cell_runs(method, task, single, sources, seeds, path,
+                                                          settings(single), event)["runs"]}  # fmt: skip
+    runs = []
+    for seed in config.training_seeds:
+        selection = {level: runs_at[seed]["train"]["selection_score"] for level, runs_at in levels.items()}
+        level = max(selection, key=lambda k: selection[k])
+        run = levels[level][seed]
+        chosen = {"state_noise": level, "state_noise_selection": {str(k): v for k, v in selection.items()}}
+        runs.append({**run, "train": {**run["train"], **chosen}})
+        adapter = cell_dir / f"state-noise-{level}" / f"{task}-{seed}.safetensors"
+        if adapter.exists():  # a cached run's adapter may not have been kept (.gitignore)
+            shutil.copyfile(adapter, cell_dir / adapter.name)
+    return _summarize(runs, seeds, settings(config))
+
+
 def run_table(config: TableConfig, command: str = "",
               on_event: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Compute (or reuse) every (method, task) cell; write RESULTS/table1-<k>shot.json and .md."""
@@ -337,14 +347,12 @@ def run_table(config: TableConfig, command: str = "",
         cells: dict[str, Any] = {}
         weights = sources.weights(method)
         for task in config.task_names:
-            path = config.results / config.name / method / f"{task}.json"
-            settings = json.loads(json.dumps(_settings(config, method, task, weights, tuple(seeds))))
 
             def event(e: dict[str, Any], method: str = method, task: str = task) -> None:
                 if on_event is not None:
                     on_event({"method": method, "task": task, **e})
 
-            cells[task] = _cell_runs(method, task, config, sources, seeds, path, settings, event)
+            cells[task] = _task_cell(method, task, config, sources, weights, seeds, event)
         means = [c["normalized_mean"] for c in cells.values()]
         methods[method] = {"name": METHODS[method], "tasks": cells,
                            "average": {"normalized_mean": float(np.mean(means)), "tasks": len(means)}}

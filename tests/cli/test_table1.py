@@ -86,17 +86,27 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     assert cell["train_seeds"] == [0, 1] and math.isclose(cell["normalized_mean"], sum(means) / 2)
     assert "2 training run(s) per cell, ± over the runs" in (results / "table1-5shot.md").read_text()
 
-    # Several state-noise levels: each run trains at every level and keeps the best on the selection states.
+    # Several state-noise levels: each level's runs are cached on their own, and each seed keeps the level
+    # with the best selection score; adding a level trains only that level.
     swept = results / "swept"
     swept_args = ("table1", "--methods", "ours,fsdt", "--tasks", "reacher_four-easy", "--backbone", "random",
-                  "--steps", "2", "--select-every", "2", "--eval-episodes", "1", "--state-noise", "0", "0.1",
-                  "--results", str(swept), "--threads", "1")  # fmt: skip
+                  "--steps", "2", "--select-every", "2", "--eval-episodes", "1", "--results", str(swept),
+                  "--threads", "1", "--state-noise", "0", "0.1")  # fmt: skip
     out = metacontroller(*swept_args, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
+    out = metacontroller(*swept_args, "0.2", env=env)
+    assert out.returncode == 0 and out.stderr.count('"cached"') == 4, out.stderr[-3000:]
     table = json.loads((swept / "table1-5shot.json").read_text())
-    for row in table["methods"].values():
-        train = row["tasks"]["reacher_four-easy"]["runs"][0]["train"]
+    levels = {}
+    for method, row in table["methods"].items():
+        cell = row["tasks"]["reacher_four-easy"]
+        assert cell["settings"]["state_noise"] == [0.0, 0.1, 0.2]
+        train = cell["runs"][0]["train"]
         scores = train["state_noise_selection"]
-        assert set(scores) == {"0.0", "0.1"} and train["selection_score"] == max(scores.values())
+        assert set(scores) == {"0.0", "0.1", "0.2"} and train["selection_score"] == max(scores.values())
+        levels[method] = swept / "table1-5shot" / method / f"state-noise-{train['state_noise']}"
         assert scores[str(train["state_noise"])] == train["selection_score"]
-    assert (swept / "table1-5shot" / "ours" / "reacher_four-easy-0.safetensors").exists()
+        cached = json.loads((levels[method] / "reacher_four-easy.json").read_text())
+        assert cached["runs"][0]["normalized_mean"] == cell["normalized_mean"]
+    kept = swept / "table1-5shot" / "ours" / "reacher_four-easy-0.safetensors"
+    assert kept.read_bytes() == (levels["ours"] / kept.name).read_bytes()
