@@ -347,7 +347,6 @@ def run_table(config: TableConfig, command: str = "",
         cells: dict[str, Any] = {}
         weights = sources.weights(method)
         for task in config.task_names:
-
             def event(e: dict[str, Any], method: str = method, task: str = task) -> None:
                 if on_event is not None:
                     on_event({"method": method, "task": task, **e})
