@@ -45,13 +45,18 @@ _BY_TASK = {
 }
 
 
-DEFAULT_KIND: dict[str, ExpertKind] = {"cheetah": "cem", "hopper": "sac", "walker": "cem", "wolf": "cem"}
-"""Embodiment -> the expert kind that measured best on it (MPPI elsewhere). Hopper: the planner stays
-near 130 on hop and cannot stand up from lying starts; SAC with height shaping gets 180 on hop."""
+DEFAULT_KIND: dict[str, ExpertKind] = {
+    "cheetah": "cem", "hopper": "sac", "walker": "cem", "wolf": "cem",
+    "walker-walk_backwards": "sac", "wolf-walk": "sac",
+}  # fmt: skip
+"""Task, else its embodiment -> the expert kind that measured best (MPPI elsewhere). Hopper: the planner
+stays near 130 on hop and cannot stand up from lying starts; SAC with height shaping gets 180 on hop.
+Held-out walker walk-backwards and wolf walk: no method imitated the CEM planner's demos (normalized ~0
+for all three methods: a planner's replanned actions are no smooth function of the state); SAC's are."""
 
 
 def default_kind(task: str) -> ExpertKind:
-    return DEFAULT_KIND.get(TASKS[task].embodiment, "mppi")
+    return DEFAULT_KIND.get(task) or DEFAULT_KIND.get(TASKS[task].embodiment, "mppi")
 
 
 def base_config(task: str) -> PlannerConfig:

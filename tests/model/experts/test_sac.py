@@ -8,9 +8,10 @@ import pytest
 
 from metacontroller.model.data.validate import validate
 from metacontroller.model.experts import policies
+from metacontroller.model.experts.configs import default_kind
 from metacontroller.model.experts.episode import expert_episode
 from metacontroller.model.experts.sac import POTENTIALS, SacConfig, kept_qpos, train
-from metacontroller.model.suite import EPISODE_STEPS, TaskEnv, embodiment_spec
+from metacontroller.model.suite import EPISODE_STEPS, TASKS, TaskEnv, embodiment_spec
 
 TASK = "pendulum-spin"
 TINY = SacConfig(hidden=16, batch=8, buffer=2000, random_steps=EPISODE_STEPS - 20,
@@ -58,3 +59,10 @@ def test_shaping_potential_is_the_hopper_rise_and_needs_one(tmp_path: Path) -> N
     assert POTENTIALS["hopper"](env) == 0.0
     with pytest.raises(ValueError, match="no potential for pendulum"):
         train(TASK, tmp_path, SacConfig(shaping=1.0), hours=0)
+
+
+def test_every_task_whose_expert_is_sac_has_its_policy_committed() -> None:
+    sac_tasks = [task for task in TASKS if default_kind(task) == "sac"]
+    assert "walker-walk_backwards" in sac_tasks and "walker-walk" not in sac_tasks  # task over robot
+    missing = [task for task in sac_tasks if policies.read_policy_meta(task) is None]
+    assert not missing, f"datagen would fail: no model/experts/policies/<task>.safetensors for {missing}"
