@@ -52,7 +52,8 @@ DEFAULT_KIND: dict[str, ExpertKind] = {
 """Task, else its embodiment -> the expert kind that measured best (MPPI elsewhere). Hopper: the planner
 stays near 130 on hop and cannot stand up from lying starts; SAC with height shaping gets 180 on hop.
 Held-out walker walk-backwards and wolf walk: no method imitated the CEM planner's demos (normalized ~0
-for all three methods: a planner's replanned actions are no smooth function of the state); SAC's are."""
+for all three: re-planned actions are no smooth function of the state); from SAC's, FS-DT's wolf walk
+rose from -1.6 to 39.7 (results/README.md, fifteenth session)."""
 
 
 def default_kind(task: str) -> ExpertKind:
