@@ -8,7 +8,7 @@ import pytest
 
 from metacontroller.model.data.validate import validate
 from metacontroller.model.experts import policies
-from metacontroller.model.experts.configs import default_kind
+from metacontroller.model.experts.configs import DEFAULT_KIND, default_kind
 from metacontroller.model.experts.episode import expert_episode
 from metacontroller.model.experts.sac import POTENTIALS, SacConfig, kept_qpos, train
 from metacontroller.model.suite import EPISODE_STEPS, TASKS, TaskEnv, embodiment_spec
@@ -63,6 +63,8 @@ def test_shaping_potential_is_the_hopper_rise_and_needs_one(tmp_path: Path) -> N
 
 def test_every_task_whose_expert_is_sac_has_its_policy_committed() -> None:
     sac_tasks = [task for task in TASKS if default_kind(task) == "sac"]
-    assert "walker-walk_backwards" in sac_tasks and "walker-walk" not in sac_tasks  # task over robot
+    robot_kind = {t: DEFAULT_KIND.get(TASKS[t].embodiment, "mppi") for t in DEFAULT_KIND if t in TASKS}
+    overrides = [t for t, kind in robot_kind.items() if DEFAULT_KIND[t] != kind]
+    assert overrides and all(default_kind(t) == DEFAULT_KIND[t] for t in overrides)  # a task over its robot
     missing = [task for task in sac_tasks if policies.read_policy_meta(task) is None]
     assert not missing, f"datagen would fail: no model/experts/policies/<task>.safetensors for {missing}"
