@@ -61,10 +61,14 @@ def test_shaping_potential_is_the_hopper_rise_and_needs_one(tmp_path: Path) -> N
         train(TASK, tmp_path, SacConfig(shaping=1.0), hours=0)
 
 
+def test_a_tasks_expert_kind_overrides_its_robots() -> None:
+    overrides = {task: kind for task, kind in DEFAULT_KIND.items()
+                 if task in TASKS and kind != DEFAULT_KIND.get(TASKS[task].embodiment)}  # fmt: skip
+    assert overrides  # e.g. walker walk-backwards: SAC on a CEM robot
+    assert all(default_kind(task) == kind for task, kind in overrides.items())
+
+
 def test_every_task_whose_expert_is_sac_has_its_policy_committed() -> None:
     sac_tasks = [task for task in TASKS if default_kind(task) == "sac"]
-    robot_kind = {t: DEFAULT_KIND.get(TASKS[t].embodiment, "mppi") for t in DEFAULT_KIND if t in TASKS}
-    overrides = [t for t, kind in robot_kind.items() if DEFAULT_KIND[t] != kind]
-    assert overrides and all(default_kind(t) == DEFAULT_KIND[t] for t in overrides)  # a task over its robot
     missing = [task for task in sac_tasks if policies.read_policy_meta(task) is None]
     assert not missing, f"datagen would fail: no model/experts/policies/<task>.safetensors for {missing}"
