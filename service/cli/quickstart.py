@@ -11,8 +11,9 @@ from typing import Any
 
 @dataclass(frozen=True)
 class Args:
-    task: str = "reacher_four-easy"
-    """Suite task (held-out ones: `metacontroller suite list`); its demos come from datasets/<task>/."""
+    task: str = "hopper-hop_backwards"
+    """Suite task (held-out ones: `metacontroller suite list`); its demos come from datasets/<task>/. The
+    default is the held-out task on which 200 fine-tuning steps already control the robot (README)."""
     steps: int = 200
     """Fine-tuning steps (a few minutes on 2 CPU cores)."""
     episodes: int = 3

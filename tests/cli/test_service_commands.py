@@ -16,7 +16,7 @@ def metacontroller(*args: str) -> subprocess.CompletedProcess:
 def test_quickstart_tiny():
     out = metacontroller("quickstart", "--steps", "2", "--episodes", "1", "--max-steps", "50")
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "registered reacher_four" in out.stdout and "uploaded 5 demonstrations" in out.stdout
+    assert "registered hopper" in out.stdout and "uploaded 5 demonstrations" in out.stdout
     assert "50 steps, return" in out.stdout and "normalized score" in out.stdout
     assert "client round trip p50" in out.stdout and "server model time" in out.stdout
     assert "succeeded" in out.stderr  # the job's progress bar ends with its status
