@@ -47,8 +47,8 @@ _BY_TASK = {
 
 DEFAULT_KIND: dict[str, ExpertKind] = {
     "cheetah": "cem", "hopper": "sac", "walker": "cem", "wolf": "sac",
-    "cheetah-run": "sac", "cheetah-run_front": "sac", "walker-walk": "sac", "walker-run": "sac",
-    "walker-flip": "sac", "walker-walk_backwards": "sac",
+    "cheetah-run": "sac", "cheetah-run_front": "sac", "cheetah-run_backwards": "sac",
+    "walker-walk": "sac", "walker-run": "sac", "walker-flip": "sac", "walker-walk_backwards": "sac",
 }  # fmt: skip
 """Task, else its embodiment -> the expert kind that measured best (MPPI elsewhere). Hopper: the planner
 stays near 130 on hop and cannot stand up from lying starts; SAC with height shaping gets 180 on hop.
@@ -57,7 +57,7 @@ Held-out walker walk-backwards and the wolf's tasks: no method imitated the CEM 
 FS-DT's wolf walk rose from -1.6 to 39.7 (results/README.md, fifteenth session). Training tasks move
 to SAC one by one, so that meta-training sees imitable data: walker walk 900.1 (CEM 795.9), cheetah
 run 687.9 (622.0), cheetah run-front 775.9 (277.9), walker run 334.4 (200.6; still rising at 1.27 h),
-walker flip 634.6 (459.6)."""
+walker flip 634.6 (459.6), cheetah run-backwards 663.3 (488.5)."""
 
 
 def default_kind(task: str) -> ExpertKind:
