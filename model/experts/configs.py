@@ -55,9 +55,8 @@ stays near 130 on hop and cannot stand up from lying starts; SAC with height sha
 Held-out walker walk-backwards and the wolf's tasks: no method imitated the CEM planner's demos
 (normalized ~0 for all three: re-planned actions are no smooth function of the state); from SAC's,
 FS-DT's wolf walk rose from -1.6 to 39.7 (results/README.md, fifteenth session). Training tasks move
-to SAC one by one, so that meta-training sees imitable data: walker walk 900.1 (CEM 795.9), cheetah
-run 687.9 (622.0), cheetah run-front 775.9 (277.9), walker run 334.4 (200.6; still rising at 1.27 h),
-walker flip 634.6 (459.6), cheetah run-backwards 663.3 (488.5)."""
+to SAC one by one, so that meta-training sees imitable data; every one so far beat its planner (the
+returns of both: README, the SAC experts table; datasets/SCORES.md)."""
 
 
 def default_kind(task: str) -> ExpertKind:
