@@ -49,6 +49,7 @@ DEFAULT_KIND: dict[str, ExpertKind] = {
     "cheetah": "cem", "hopper": "sac", "walker": "cem", "wolf": "sac",
     "cheetah-run": "sac", "cheetah-run_front": "sac", "cheetah-run_backwards": "sac",
     "walker-walk": "sac", "walker-run": "sac", "walker-flip": "sac", "walker-walk_backwards": "sac",
+    "walker-backflip": "sac", "walker-headstand": "sac",
 }  # fmt: skip
 """Task, else its embodiment -> the expert kind that measured best (MPPI elsewhere). Hopper: the planner
 stays near 130 on hop and cannot stand up from lying starts; SAC with height shaping gets 180 on hop.
