@@ -26,6 +26,8 @@ def test_sac_trains_resumes_exports_and_generates(tmp_path: Path, monkeypatch: p
     run = tmp_path / "run"
     assert train(TASK, run, TINY, hours=1, max_steps=EPISODE_STEPS) == EPISODE_STEPS  # 20 updates
     assert (run / "checkpoint.pt").exists()
+    with open(run / "progress.jsonl", "a") as f:  # as a run killed after its checkpoint leaves it
+        f.write(json.dumps({"step": 750}) + "\n")
     assert train(TASK, run, TINY, hours=1, max_steps=2 * EPISODE_STEPS) == 2 * EPISODE_STEPS  # resumed
     progress = [json.loads(line) for line in (run / "progress.jsonl").read_text().splitlines()]
     assert [p["step"] for p in progress] == [250, 500, 750, 1000]
