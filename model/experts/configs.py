@@ -46,18 +46,18 @@ _BY_TASK = {
 
 
 DEFAULT_KIND: dict[str, ExpertKind] = {
-    "cheetah": "cem", "hopper": "sac", "walker": "cem", "wolf": "sac",
+    "cheetah": "cem", "hopper": "sac", "walker": "sac", "wolf": "sac",
     "cheetah-run": "sac", "cheetah-run_front": "sac", "cheetah-run_backwards": "sac",
-    "walker-walk": "sac", "walker-run": "sac", "walker-flip": "sac", "walker-walk_backwards": "sac",
-    "walker-backflip": "sac", "walker-headstand": "sac",
+    "walker-lie_down": "cem", "walker-legs_up": "cem",
 }  # fmt: skip
 """Task, else its embodiment -> the expert kind that measured best (MPPI elsewhere). Hopper: the planner
 stays near 130 on hop and cannot stand up from lying starts; SAC with height shaping gets 180 on hop.
 Held-out walker walk-backwards and the wolf's tasks: no method imitated the CEM planner's demos
 (normalized ~0 for all three: re-planned actions are no smooth function of the state); from SAC's,
 FS-DT's wolf walk rose from -1.6 to 39.7 (results/README.md, fifteenth session). Training tasks move
-to SAC one by one, so that meta-training sees imitable data; every one so far beat its planner (the
-returns of both: README, the SAC experts table; datasets/SCORES.md)."""
+to SAC one by one, so that meta-training sees imitable data, even where the planner's returns are
+higher (walker stand 923 vs 967, arabesque 807 vs 866; the returns of both: README, the SAC experts
+table; datasets/SCORES.md)."""
 
 
 def default_kind(task: str) -> ExpertKind:
