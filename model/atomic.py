@@ -1,4 +1,5 @@
-"""Atomic file writes: readers see the old file or the new one, never a partial one."""
+"""Atomic file writes: readers see the old file or the new one, never a partial one; a resumed run's log
+rewound to its checkpoint that way."""
 
 import os
 import tempfile
@@ -21,3 +22,19 @@ def write_atomically(path: str | Path, write: Callable[[str], None]) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def drop_lines_after(path: Path, step: int, step_of: Callable[[str], int], header: int = 0) -> None:
+    """Keep the first `header` lines of `path` and the others whose `step_of(line)` is at most `step`.
+
+    A run killed between checkpoints has logged steps past its last one, which its resumption logs again.
+    """
+    if path.exists():
+        lines = path.read_text().splitlines()
+        kept = lines[:header] + [line for line in lines[header:] if step_of(line) <= step]
+        text = "".join(line + "\n" for line in kept)
+
+        def write(tmp: str) -> None:
+            Path(tmp).write_text(text)
+
+        write_atomically(path, write)

@@ -26,7 +26,7 @@ import tyro
 from torch import nn
 from torch.nn import functional as F
 
-from metacontroller.model.atomic import write_atomically
+from metacontroller.model.atomic import drop_lines_after, write_atomically
 from metacontroller.model.suite import TaskEnv, embodiment_spec, hopper
 from metacontroller.model.suite.environment import Observation
 
@@ -294,13 +294,6 @@ def _save(obj: object, path: Path) -> None:
     write_atomically(path, lambda tmp: torch.save(obj, tmp))
 
 
-def _drop_evaluations_after(progress: Path, step: int) -> None:
-    # A run killed between checkpoints logged evaluations that its resumption will log again.
-    if progress.exists():
-        kept = [line for line in progress.read_text().splitlines() if json.loads(line)["step"] <= step]
-        write_atomically(progress, lambda tmp: Path(tmp).write_text("".join(line + "\n" for line in kept)))
-
-
 def train(task: str, run_dir: Path, config: SacConfig = SacConfig(), hours: float = 1.0,
           max_steps: int | None = None) -> int:
     """Train (or resume) SAC on `task` for `hours` of wall time or until `max_steps` environment steps;
@@ -329,7 +322,7 @@ def train(task: str, run_dir: Path, config: SacConfig = SacConfig(), hours: floa
         torch.set_rng_state(state["torch_rng"])
         env._random.set_state(state["env_rng"])
         step, cpu_done, wall_done = state["step"], state["cpu_seconds"], state["wall_seconds"]
-        _drop_evaluations_after(run_dir / "progress.jsonl", step)
+        drop_lines_after(run_dir / "progress.jsonl", step, lambda line: json.loads(line)["step"])
     (run_dir / "config.json").write_text(json.dumps(dict(task=task, **asdict(config)), indent=1))
     potential = POTENTIALS[env.info.embodiment] if config.shaping else (lambda env: 0.0)
     stop = time.perf_counter() + hours * 3600

@@ -22,7 +22,7 @@ import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
-from metacontroller.model.atomic import write_atomically
+from metacontroller.model.atomic import drop_lines_after, write_atomically
 from metacontroller.model.data.episodes import (
     EpisodeShape,
     TokenizedTask,
@@ -344,6 +344,8 @@ def train(config: TrainConfig) -> Backbone:
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         step = int(state["step"])
+        if rank == 0:
+            drop_lines_after(run_dir / "metrics.csv", step, lambda row: int(row.split(",")[0]), header=1)
         log.info("resumed %s at step %d", checkpoint, step)
     elif config.init:
         _initialize_from(model, Backbone.load(config.init, device=str(device)), data)

@@ -61,7 +61,10 @@ def test_train_exports_a_loadable_backbone_and_resumes(tmp_path, datasets):
     assert loaded.info["train_config"]["state_noise"] == "0.05"
     rows = list(csv.DictReader((tmp_path / "run" / "metrics.csv").open()))
     assert [int(r["step"]) for r in rows] == [2, 4]
-    # A second run with more steps resumes from the checkpoint instead of starting over.
+    # A second run with more steps resumes from the checkpoint instead of starting over, and drops what a
+    # run killed after that checkpoint logged.
+    with (tmp_path / "run" / "metrics.csv").open("a") as f:
+        f.write("5,0.1,1e-3,1.0,1.0\n")
     train(tiny(tmp_path, datasets, steps=6))
     rows = list(csv.DictReader((tmp_path / "run" / "metrics.csv").open()))
     assert [int(r["step"]) for r in rows] == [2, 4, 6]
