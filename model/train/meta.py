@@ -83,7 +83,8 @@ class TrainConfig:
     hop for stand few-shot and did no better closed-loop on its own training tasks (results/README.md,
     thirteenth session), so it is off by default."""
     tasks: tuple[str, ...] = ()
-    """Training tasks to use (default: every training task that has data)."""
+    """Training tasks to use (default: every training task that has data, except those demonstrated by an
+    expert in `UNIMITABLE_EXPERTS`)."""
     datasets: Path | None = None
     """Dataset root (default: the repository's datasets/)."""
     tokens: Path | None = None
@@ -128,6 +129,12 @@ def warmup_poly_decay(step: int, peak: float, warmup: int, total: int, power: fl
     return peak * (1.0 - min(progress, 1.0)) ** power
 
 
+# The CEM planner re-plans from sampled action sequences at every step, so its actions are no smooth
+# function of the state: no method imitated its demos on the held-out tasks, and the backbones trained
+# without the tasks it demonstrates scored higher (results/README.md, fifteenth and eighteenth sessions).
+UNIMITABLE_EXPERTS = frozenset({"cem"})
+
+
 def learning_rate(step: int, config: TrainConfig) -> float:
     return warmup_poly_decay(step, config.learning_rate, config.warmup, config.steps, config.decay_power)
 
@@ -147,21 +154,25 @@ class MetaDataset:
 
     @classmethod
     def load(cls, names: tuple[str, ...] = (), root: Path | None = None) -> "MetaDataset":
-        """Tokenize the datasets (needs MuJoCo and the suite, so they are imported here)."""
+        """Tokenize the datasets (needs MuJoCo and the suite, so they are imported here). Without `names`:
+        every training task with data, except those whose demos all come from `UNIMITABLE_EXPERTS`."""
         from metacontroller.model.data.episodes import tokenize
         from metacontroller.model.data.store import TaskDataset
         from metacontroller.model.embodiment import Normalizer, StateTokenizer
         from metacontroller.model.suite import TASKS, embodiment_spec
 
-        names = names or tuple(n for n, info in TASKS.items() if info.split == "train")
-        datasets = {n: TaskDataset(n, root) for n in names}
+        chosen = names or tuple(n for n, info in TASKS.items() if info.split == "train")
+        datasets = {n: TaskDataset(n, root) for n in chosen}
         trajectories = {n: list(d) for n, d in datasets.items() if len(d)}
+        if not names:
+            trajectories = {n: ts for n, ts in trajectories.items()
+                            if not all(t.meta.expert in UNIMITABLE_EXPERTS for t in ts)}  # fmt: skip
         digest = hashlib.sha256()
         for n in sorted(trajectories):
             for index in datasets[n].indices:
                 digest.update(n.encode() + datasets[n].path(index).read_bytes())
         if not trajectories:
-            raise FileNotFoundError(f"no training data for {list(names)} under {root or 'datasets/'}")
+            raise FileNotFoundError(f"no training data for {list(chosen)} under {root or 'datasets/'}")
         embodiments = sorted({TASKS[n].embodiment for n in trajectories})
         normalizers = {}
         for e in embodiments:

@@ -86,7 +86,7 @@ class MetaMorphTrainConfig:
     """Window length T of the sampler (the policy itself is per step)."""
     pack_tokens: int = TrainConfig.pack_tokens
     tasks: tuple[str, ...] = ()
-    """Training tasks (default: every training task that has data)."""
+    """Training tasks (default: as ours, `MetaDataset.load`)."""
     datasets: Path | None = None
     """Dataset root (default: the repository's datasets/)."""
     tokens: Path | None = None

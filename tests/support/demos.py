@@ -24,7 +24,7 @@ def rollout_demos(task: str, count: int, steps: int = 40) -> tuple[TaskEnv, list
     return env, demos
 
 
-def write_dataset(root, task: str, count: int, steps: int = 30) -> None:
+def write_dataset(root, task: str, count: int, steps: int = 30, expert: str = "random") -> None:
     """A tiny on-disk dataset of random-action trajectories in the project's format."""
     from metacontroller.model.data.format import Trajectory, TrajectoryMeta, save
     from metacontroller.model.data.store import trajectory_path
@@ -32,7 +32,7 @@ def write_dataset(root, task: str, count: int, steps: int = 30) -> None:
     env, demos = rollout_demos(task, count, steps)
     for index, d in enumerate(demos):
         meta = TrajectoryMeta(task=task, embodiment=env.info.embodiment, embodiment_id=env.spec.id,
-                              expert="random", stage=index, seed=index, index=index, steps=steps,
+                              expert=expert, stage=index, seed=index, index=index, steps=steps,
                               episode_return=0.0)  # fmt: skip
         trajectory = Trajectory(qpos=d.qpos, qvel=d.qvel, extras=d.extras, action=d.action,
                                 reward=np.zeros(steps), init_state=np.zeros(3), meta=meta)  # fmt: skip

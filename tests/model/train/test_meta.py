@@ -10,7 +10,7 @@ from support.demos import write_dataset
 
 from metacontroller.model.data.episodes import EpisodeShape
 from metacontroller.model.errors import InvalidInputError
-from metacontroller.model.train.meta import TrainConfig, learning_rate, train
+from metacontroller.model.train.meta import MetaDataset, TrainConfig, learning_rate, train
 from metacontroller.model.weights import Backbone
 
 TASKS = ("pendulum-swingup", "cartpole-balance", "reacher-hard")
@@ -85,8 +85,6 @@ def test_torchrun_two_gloo_processes(tmp_path, datasets):
 
 
 def test_token_file_round_trip_trains_without_the_datasets(tmp_path, datasets):
-    from metacontroller.model.train.meta import MetaDataset
-
     data = MetaDataset.load(TASKS, datasets)
     data.save(tmp_path / "tokens.npz")
     again = MetaDataset.from_file(tmp_path / "tokens.npz")
@@ -96,6 +94,14 @@ def test_token_file_round_trip_trains_without_the_datasets(tmp_path, datasets):
         assert (a.kind_ids == b.kind_ids).all() and a.stages == b.stages
     backbone = train(tiny(tmp_path, datasets=tmp_path / "missing", tokens=tmp_path / "tokens.npz", steps=2))
     assert set(backbone.embodiments) == {"pendulum", "cartpole", "reacher"}
+
+
+def test_default_tasks_leave_out_planner_demos_that_cannot_be_imitated(tmp_path):
+    write_dataset(tmp_path, "pendulum-swingup", count=2)
+    write_dataset(tmp_path, "cartpole-balance", count=2, expert="cem")
+    assert MetaDataset.load(root=tmp_path).task_names == ["pendulum-swingup"]
+    named = MetaDataset.load(("pendulum-swingup", "cartpole-balance"), tmp_path)
+    assert named.task_names == ["cartpole-balance", "pendulum-swingup"]
 
 
 def test_max_minutes_stops_and_checkpoints(tmp_path, datasets):
@@ -127,8 +133,6 @@ def test_task_agnostic_slots_train_and_carry_over(tmp_path, datasets):
 
     from metacontroller.model.eval.fewshot import seen_task_adapter
     from metacontroller.model.nn.adapters import adaptive_parameters
-    from metacontroller.model.train.meta import MetaDataset
-
     data = MetaDataset.load(TASKS, datasets)
     shape = EpisodeShape(support=1, query=1, history=10, pack_tokens=10)
     batch = data.sample(16, shape, np.random.default_rng(0), any_task=1.0)
@@ -182,8 +186,6 @@ def test_a_seen_task_runs_closed_loop_on_its_meta_trained_slots(tmp_path, datase
 
 def test_both_meta_trainings_run_from_a_token_file_without_mujoco(tmp_path, datasets):
     """The lent-GPU path (model/train/gpu_meta.sh): no MuJoCo or dm_control there, only the token file."""
-    from metacontroller.model.train.meta import MetaDataset
-
     MetaDataset.load(TASKS, datasets).save(tmp_path / "tokens.npz")
     script = f"""
 import sys
