@@ -133,6 +133,7 @@ def test_task_agnostic_slots_train_and_carry_over(tmp_path, datasets):
 
     from metacontroller.model.eval.fewshot import seen_task_adapter
     from metacontroller.model.nn.adapters import adaptive_parameters
+
     data = MetaDataset.load(TASKS, datasets)
     shape = EpisodeShape(support=1, query=1, history=10, pack_tokens=10)
     batch = data.sample(16, shape, np.random.default_rng(0), any_task=1.0)
