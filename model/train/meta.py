@@ -163,10 +163,10 @@ class MetaDataset:
 
         chosen = names or tuple(n for n, info in TASKS.items() if info.split == "train")
         datasets = {n: TaskDataset(n, root) for n in chosen}
+        if not names:  # decided on the metadata alone, so the left-out trajectories are never read
+            datasets = {n: d for n, d in datasets.items()
+                        if not all(m.expert in UNIMITABLE_EXPERTS for m in d.metas())}  # fmt: skip
         trajectories = {n: list(d) for n, d in datasets.items() if len(d)}
-        if not names:
-            trajectories = {n: ts for n, ts in trajectories.items()
-                            if not all(t.meta.expert in UNIMITABLE_EXPERTS for t in ts)}  # fmt: skip
         digest = hashlib.sha256()
         for n in sorted(trajectories):
             for index in datasets[n].indices:
