@@ -48,7 +48,7 @@ _BY_TASK = {
 DEFAULT_KIND: dict[str, ExpertKind] = {
     "cheetah": "cem", "hopper": "sac", "walker": "sac", "wolf": "sac",
     "cheetah-run": "sac", "cheetah-run_front": "sac", "cheetah-run_backwards": "sac",
-    "cheetah-stand_front": "sac", "cheetah-jump": "sac",
+    "cheetah-stand_front": "sac", "cheetah-stand_back": "sac", "cheetah-jump": "sac", "cheetah-flip": "sac",
     "walker-lie_down": "cem", "walker-legs_up": "cem",
 }  # fmt: skip
 """Task, else its embodiment -> the expert kind that measured best (MPPI elsewhere). Hopper: the planner
