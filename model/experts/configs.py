@@ -65,6 +65,19 @@ def default_kind(task: str) -> ExpertKind:
     return DEFAULT_KIND.get(task) or DEFAULT_KIND.get(TASKS[task].embodiment, "mppi")
 
 
+EPISODES = {"reacher-hard": 150, "reacher_three-hard": 150}
+"""Training tasks with more trajectories than the rule of `default_episodes`: more targets for the reacher
+family, whose held-out reacher-four reaches a target that differs per episode."""
+
+
+def default_episodes(task: str, kind: ExpertKind) -> int:
+    """Trajectories of a task: 15 held-out demos; 30 per training task, 45 where a SAC policy demonstrates it
+    (15 more top-stage ones cost a policy seconds and a planner CPU-hours), or as `EPISODES` says."""
+    if TASKS[task].split == "test":
+        return 15
+    return EPISODES.get(task) or (45 if kind == "sac" else 30)
+
+
 def base_config(task: str) -> PlannerConfig:
     return _BY_TASK.get(task) or _BY_EMBODIMENT.get(TASKS[task].embodiment, _LIGHT)
 

@@ -23,7 +23,8 @@ class Args:
     """Expert kind: MPPI or CEM sampling-based MPC on the true simulator, or the task's committed SAC policy
     (`model/experts/policies/`) (default: the task's best)."""
     episodes: int | None = None
-    """Trajectories per task (default: 15 for held-out tasks, 30 for training tasks)."""
+    """Trajectories per task (default: `default_episodes`: 15 for held-out tasks, 30 for training tasks, 45
+    for those demonstrated by a SAC policy, 150 for two reacher tasks)."""
     workers: int = 2
     """Worker processes (each rolls out on one thread)."""
     steps: int = 500
@@ -66,7 +67,7 @@ def run(args: Args) -> int:
     from tqdm import tqdm
 
     from metacontroller.model.data.store import datasets_root, trajectory_path
-    from metacontroller.model.experts.configs import default_kind
+    from metacontroller.model.experts.configs import default_episodes, default_kind
     from metacontroller.model.suite import TASKS
 
     logging.getLogger("absl").setLevel(logging.ERROR)  # dm_control's cheetah settotalmass warning
@@ -81,8 +82,8 @@ def run(args: Args) -> int:
     tasks = [t for t in tasks if t not in args.exclude and TASKS[t].embodiment not in args.exclude]
     jobs: list[tuple[str, int, str, int, Path]] = []
     for task in tasks:
-        count = args.episodes or (15 if TASKS[task].split == "test" else 30)
         kind = args.expert or default_kind(task)
+        count = args.episodes or default_episodes(task, kind)
         jobs += [(task, i, kind, args.steps, root) for i in range(count)
                  if not trajectory_path(root, task, i).exists()]
     print(f"datagen: {len(jobs)} trajectories to generate into {root} ({args.workers} workers)", flush=True)

@@ -6,9 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.data.validate import validate
 from metacontroller.model.experts import policies
-from metacontroller.model.experts.configs import DEFAULT_KIND, default_kind
+from metacontroller.model.experts.configs import DEFAULT_KIND, default_episodes, default_kind
 from metacontroller.model.experts.episode import expert_episode
 from metacontroller.model.experts.sac import POTENTIALS, SacConfig, kept_qpos, train
 from metacontroller.model.suite import EPISODE_STEPS, TASKS, TaskEnv, embodiment_spec
@@ -74,3 +75,11 @@ def test_every_task_whose_expert_is_sac_has_its_policy_committed() -> None:
     sac_tasks = [task for task in TASKS if default_kind(task) == "sac"]
     missing = [task for task in sac_tasks if policies.read_policy_meta(task) is None]
     assert not missing, f"datagen would fail: no model/experts/policies/<task>.safetensors for {missing}"
+
+
+def test_every_committed_dataset_holds_datagens_default_count() -> None:
+    """`metacontroller datagen --all` on an empty folder regenerates as many trajectories as are committed."""
+    counts = {task: len(TaskDataset(task, check=False).indices) for task in TASKS}
+    expected = {task: default_episodes(task, default_kind(task)) for task in TASKS}
+    assert counts == expected
+    assert (expected["walker-walk"], expected["walker-lie_down"], expected["hopper-hop"]) == (45, 30, 15)
