@@ -49,6 +49,7 @@ DEFAULT_KIND: dict[str, ExpertKind] = {
     "cheetah": "cem", "hopper": "sac", "walker": "sac", "wolf": "sac",
     "cheetah-run": "sac", "cheetah-run_front": "sac", "cheetah-run_backwards": "sac",
     "cheetah-stand_front": "sac", "cheetah-stand_back": "sac", "cheetah-jump": "sac", "cheetah-flip": "sac",
+    "cheetah-run_back": "sac", "cheetah-flip_backwards": "sac",
     "walker-lie_down": "cem", "walker-legs_up": "cem",
 }  # fmt: skip
 """Task, else its embodiment -> the expert kind that measured best (MPPI elsewhere). Hopper: the planner
