@@ -10,6 +10,7 @@ use the top stage.
 from dataclasses import replace
 from typing import Literal
 
+from metacontroller.model.data.splits import default_splits
 from metacontroller.model.experts.planner import PlannerConfig
 from metacontroller.model.suite import TASKS
 
@@ -72,10 +73,11 @@ family, whose held-out reacher-four reaches a target that differs per episode.""
 
 
 def default_episodes(task: str, kind: ExpertKind) -> int:
-    """Trajectories of a task: 15 held-out demos; 30 per training task, 45 where a SAC policy demonstrates it
-    (15 more top-stage ones cost a policy seconds and a planner CPU-hours), or as `EPISODES` says."""
+    """Trajectories of a task: a held-out task's `min_demos` (15); 30 per training task, 45 where a SAC policy
+    demonstrates it (15 more top-stage ones cost a policy seconds and a planner CPU-hours), or as `EPISODES`
+    says."""
     if TASKS[task].split == "test":
-        return 15
+        return default_splits().min_demos
     return EPISODES.get(task) or (45 if kind == "sac" else 30)
 
 
