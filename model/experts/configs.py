@@ -47,11 +47,8 @@ _BY_TASK = {
 
 
 DEFAULT_KIND: dict[str, ExpertKind] = {
-    "cheetah": "cem", "hopper": "sac", "walker": "sac", "wolf": "sac",
-    "cheetah-run": "sac", "cheetah-run_front": "sac", "cheetah-run_backwards": "sac",
-    "cheetah-stand_front": "sac", "cheetah-stand_back": "sac", "cheetah-jump": "sac", "cheetah-flip": "sac",
-    "cheetah-run_back": "sac", "cheetah-flip_backwards": "sac", "cheetah-lie_down": "sac",
-    "walker-lie_down": "cem",
+    "cheetah": "sac", "hopper": "sac", "walker": "sac", "wolf": "sac",
+    "cheetah-legs_up": "cem", "walker-lie_down": "cem",
 }  # fmt: skip
 """Task, else its embodiment -> the expert kind that measured best (MPPI elsewhere). Hopper: the planner
 stays near 130 on hop and cannot stand up from lying starts; SAC with height shaping gets 180 on hop.

@@ -67,7 +67,7 @@ def test_shaping_potential_is_the_hopper_rise_and_needs_one(tmp_path: Path) -> N
 def test_a_tasks_expert_kind_overrides_its_robots() -> None:
     overrides = {task: kind for task, kind in DEFAULT_KIND.items()
                  if task in TASKS and kind != DEFAULT_KIND.get(TASKS[task].embodiment)}  # fmt: skip
-    assert overrides  # e.g. walker walk-backwards: SAC on a CEM robot
+    assert overrides  # e.g. walker lie-down: CEM on a SAC robot
     assert all(default_kind(task) == kind for task, kind in overrides.items())
 
 
