@@ -271,7 +271,9 @@ def _summarize(runs: list[dict[str, Any]], seeds: list[int], settings: dict[str,
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(data, indent=1) + "\n"
+    # Compact: these files are the cache and the record, the markdown is the view, and the tree must stay
+    # under the 64 MiB a device run carries (indented, results/ was a third larger).
+    text = json.dumps(data, separators=(",", ":")) + "\n"
     write_atomically(path, lambda tmp: Path(tmp).write_text(text))
 
 
