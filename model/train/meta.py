@@ -1,11 +1,11 @@
 """Episodic meta-training of the backbone on the 31 training tasks (paper Sec. 3.3).
 
-Each step samples B rows; a row picks one training task uniformly and packs as many episodes of it as fit
-in `pack_tokens` tokens. Every embodiment owns an f_s slot, every task an f_m slot. AdamW with linear
-warm-up and polynomial decay, gradient clipping, optional bf16 autocast. The run directory holds a
-resumable checkpoint (written atomically every `checkpoint_every` steps), `metrics.csv` and, at the end,
-the exported backbone. Under `torchrun`, every rank samples its own episodes and gradients are averaged
-(DDP, gloo on CPU, nccl on CUDA).
+Each step samples B rows; a row picks one training task (uniformly, or a robot first: `balance`) and
+packs as many episodes of it as fit in `pack_tokens` tokens. Every embodiment owns an f_s slot, every task
+an f_m slot. AdamW with linear warm-up and polynomial decay, gradient clipping, optional bf16 autocast. The
+run directory holds a resumable checkpoint (written atomically every `checkpoint_every` steps),
+`metrics.csv` and, at the end, the exported backbone. Under `torchrun`, every rank samples its own episodes
+and gradients are averaged (DDP, gloo on CPU, nccl on CUDA).
 """
 
 import csv
@@ -16,6 +16,7 @@ import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
@@ -82,6 +83,9 @@ class TrainConfig:
     only a few-shot adapter, learn to act near the demonstrated states. v6 continued with 0.03 traded hopper
     hop for stand few-shot and did no better closed-loop on its own training tasks (results/README.md,
     thirteenth session), so it is off by default."""
+    balance: Literal["task", "embodiment"] = "task"
+    """What a row is drawn uniformly over: "task" (the paper: a robot with 10 tasks gets 10 times the rows of
+    a robot with one) or "embodiment" (a robot first, then one of its tasks)."""
     tasks: tuple[str, ...] = ()
     """Training tasks to use (default: every training task that has data, except those demonstrated by an
     expert in `UNIMITABLE_EXPERTS`)."""
@@ -249,10 +253,15 @@ class MetaDataset:
         """The token file when one is given (no MuJoCo needed), else the datasets tokenized."""
         return cls.from_file(tokens) if tokens else cls.load(names, root)
 
-    def sample(self, batch_size: int, shape: EpisodeShape, rng: np.random.Generator, any_task: float = 0.0):
-        """A batch of `batch_size` rows, tasks uniform; with probability `any_task` a row runs on its
-        embodiment's task-agnostic slot (numbered after the tasks' own)."""
-        picks = rng.integers(0, len(self.tasks), size=batch_size)
+    def sample(self, batch_size: int, shape: EpisodeShape, rng: np.random.Generator, any_task: float = 0.0,
+               balance: Literal["task", "embodiment"] = "task"):  # fmt: skip
+        """A batch of `batch_size` rows, tasks uniform (or embodiments uniform, then their tasks: `balance`);
+        with probability `any_task` a row runs on its embodiment's task-agnostic slot (numbered after the
+        tasks' own)."""
+        if balance == "task":
+            picks = rng.integers(0, len(self.tasks), size=batch_size)
+        else:
+            picks = rng.choice(len(self.tasks), size=batch_size, p=self.embodiment_balanced_weights())
         embodiments = [self.task_embodiment[i] for i in picks]
         slots = [int(i) for i in picks]
         if any_task > 0.0:
@@ -260,6 +269,11 @@ class MetaDataset:
             slots = [self.any_task_slot(e) if a else i
                      for i, e, a in zip(slots, embodiments, agnostic, strict=True)]  # fmt: skip
         return sample_episodes([self.tasks[i] for i in picks], embodiments, slots, shape, rng)
+
+    def embodiment_balanced_weights(self) -> np.ndarray:
+        """Probability of each task being a row's when each embodiment's tasks together are equally likely."""
+        counts = np.bincount(self.task_embodiment)
+        return 1.0 / (len(counts) * counts[self.task_embodiment])
 
     def any_task_slot(self, embodiment: int) -> int:
         """The f_m slot of an embodiment's task-agnostic slot: numbered after the tasks' own."""
@@ -376,7 +390,7 @@ def train(config: TrainConfig) -> Backbone:
         lr = learning_rate(step, config)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        batch = data.sample(config.batch_size, shape, rng, config.any_task)
+        batch = data.sample(config.batch_size, shape, rng, config.any_task, config.balance)
         batch = negate_actions(batch, config.negate_actions, rng)
         batch = perturb_states(batch, config.state_noise, rng).to(device)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):

@@ -128,6 +128,21 @@ def test_init_matches_slots_by_name_when_the_task_set_grows(tmp_path, datasets):
                 assert torch.equal(param[grown.tasks[task]], old[name][first.tasks[task]])
 
 
+def test_embodiment_balance_draws_every_robot_equally_often(tmp_path, datasets):
+    root = tmp_path / "datasets"
+    for task in (*TASKS, "pendulum-spin"):
+        write_dataset(root, task, count=3)
+    data = MetaDataset.load((*TASKS, "pendulum-spin"), root)
+    shape = EpisodeShape(support=1, query=1, history=10, pack_tokens=1)
+    rows = {balance: data.sample(900, shape, np.random.default_rng(0), balance=balance).embodiment
+            for balance in ("task", "embodiment")}  # fmt: skip
+    pendulum = data.embodiment_names.index("pendulum")
+    assert abs(float((rows["task"] == pendulum).float().mean()) - 2 / 4) < 0.05
+    assert abs(float((rows["embodiment"] == pendulum).float().mean()) - 1 / 3) < 0.05
+    backbone = train(tiny(tmp_path, root, tasks=(*TASKS, "pendulum-spin"), balance="embodiment"))
+    assert backbone.info["train_config"]["balance"] == "embodiment"
+
+
 def test_task_agnostic_slots_train_and_carry_over(tmp_path, datasets):
     import torch
 
