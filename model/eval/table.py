@@ -35,7 +35,7 @@ from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajecto
 from metacontroller.model.eval.rollout import Controller, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
 from metacontroller.model.train.finetune import FinetuneConfig
-from metacontroller.model.train.loop import FitConfig
+from metacontroller.model.train.loop import FitConfig, check_anchor
 from metacontroller.model.train.metamorph import MetaMorphCheckpoint
 from metacontroller.model.weights import Backbone, load_backbone
 
@@ -102,6 +102,8 @@ class TableConfig:
     ema: float = 0.0
     """Every method: decay of a moving average of the trained parameters, which selection scores and the
     run keeps (0: off; `FitConfig.ema`)."""
+    anchor: float = 0.0
+    """Ours: pull of the adapter toward the slots it started from (`FitConfig.anchor`; 0: off)."""
     metamorph_learning_rate: float = 3e-4
     """MetaMorph fine-tuning (lower: every pre-trained weight moves)."""
     select_every: int = 300
@@ -135,6 +137,7 @@ class TableConfig:
             raise InvalidInputError("state_noise needs at least one level")
         for level in self.state_noise:
             check_state_noise(level)
+        check_anchor(self.anchor)
         if len(self.state_noise) > 1 and not self.select_every:
             raise InvalidInputError("several state_noise levels need select_every > 0: selection picks one")
 
@@ -213,6 +216,7 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
     if method == "ours":
         settings.update(learning_rate=config.learning_rate, query_windows=_query_windows(config),
                         support_windows=config.support_windows, dropout=config.dropout)  # fmt: skip
+        settings |= {"anchor": config.anchor} if config.anchor else {}
     elif method == "fsdt":
         settings.update(learning_rate=config.learning_rate, model=asdict(FSDTConfig()))
     else:
@@ -232,7 +236,7 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
                                          batch_size=_query_windows(config), seed=config.seed,
                                          support_windows=config.support_windows, dropout=config.dropout,
                                          select_every=config.select_every, ema=config.ema,
-                                         state_noise=state_noise)  # fmt: skip
+                                         state_noise=state_noise, anchor=config.anchor)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
         return task_runtime(backbone, adapter, task, demos).new_policy(), dict(adapter.metadata["metrics"])

@@ -33,7 +33,7 @@ from metacontroller.model.nn.adapters import extract_adapter, freeze_shared, mod
 from metacontroller.model.nn.batch import EpisodeBatch
 from metacontroller.model.nn.model import MetaController
 from metacontroller.model.train.adapter import Adapter
-from metacontroller.model.train.loop import FitConfig, fit
+from metacontroller.model.train.loop import FitConfig, check_anchor, fit
 from metacontroller.model.weights import Backbone
 
 
@@ -68,6 +68,8 @@ class FinetuneConfig:
     `perturb_states`). Three training seeds on backbone v6 (results/README.md): 0.02 and 0.05 raised
     hopper hop 25 -> 38 and stand 27 -> 36 / 47 but lowered hop-backwards and reacher-four easy; the
     five-task average moved 29.1 -> 30.7 / 30.8, so it stays off."""
+    anchor: float = 0.0
+    """Pull of the adapter's parameters toward the slots it started from (`FitConfig.anchor`; 0: off)."""
     dropout: bool = False
     """Dropout and drop-path in the frozen backbone while the adapter trains. Off, the adapter fits the
     network that serving runs: the final loss fell 1.5-3.3x on all 8 held-out tasks (hopper-stand, 1,200
@@ -79,6 +81,7 @@ class FinetuneConfig:
         if not 0.0 < self.learning_rate <= 1.0:
             raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
         check_state_noise(self.state_noise)
+        check_anchor(self.anchor)
         for name in ("batch_size", "support_windows"):
             value = getattr(self, name)
             if not isinstance(value, int) or not 1 <= value <= 256:
@@ -181,7 +184,8 @@ def finetune(
 
     fit_config = FitConfig(steps=config.steps, batch_size=1, learning_rate=config.learning_rate,
                            select_every=config.select_every, seed=config.seed, event_every=config.event_every,
-                           bf16=config.bf16, dropout=config.dropout, ema=config.ema)  # fmt: skip
+                           bf16=config.bf16, dropout=config.dropout, ema=config.ema,
+                           anchor=config.anchor)  # fmt: skip
     metrics = fit(model, trainable, sample, model, fit_config,
                   select=(lambda: select(snapshot())) if select else None, on_event=on_event,
                   should_stop=should_stop)  # fmt: skip

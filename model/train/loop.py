@@ -31,6 +31,12 @@ class TrainingCancelled(MetaControllerError):
     """should_stop() asked the run to stop; nothing was produced."""
 
 
+def check_anchor(strength: float) -> None:
+    """Raise InvalidInputError unless `strength` is a usable `FitConfig.anchor`."""
+    if not 0.0 <= strength < float("inf"):
+        raise InvalidInputError(f"anchor must be a finite number >= 0, got {strength!r}")
+
+
 @dataclass(frozen=True)
 class FitConfig:
     steps: int = 300
@@ -59,6 +65,9 @@ class FitConfig:
     scores the average and the run ends holding it. Measured on our fine-tuning (0.995, backbone v5, same
     training runs): open-loop error 3-7% lower, closed-loop hopper hop 20.9 -> 22.0, stand 45.5 -> 39.9;
     the selection scores of nearby snapshots still jumped (hop: 35, 34, 64, 4 at steps 300 ... 1,200)."""
+    anchor: float = 0.0
+    """Strength of a pull of the trained parameters toward where they started (L2-SP): each step minimizes
+    the loss + anchor * sum((p - p_start)^2), and reports the loss alone (0: off)."""
     max_minutes: float = 0.0
     """Stop after this many minutes (a normal end: checkpointed, selected, reported); 0: no limit."""
     device: str = "cpu"
@@ -72,6 +81,7 @@ class FitConfig:
             raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
         if not 0.0 <= self.ema < 1.0:
             raise InvalidInputError(f"ema must be in [0, 1), got {self.ema!r}")
+        check_anchor(self.anchor)
 
     def rate(self, step: int) -> float:
         """Learning rate of (0-based) `step`: the schedule of our meta-training (model/train/meta.py)."""
@@ -138,6 +148,7 @@ def fit(
     optimizer = torch.optim.AdamW(trainable, lr=config.learning_rate, weight_decay=0.0, fused=True)
     step = 0
     average = _Average(trainable) if config.ema else None
+    start = [p.detach().clone() for p in trainable] if config.anchor else []
     if checkpoint is not None and checkpoint.exists():
         state = torch.load(checkpoint, map_location=device, weights_only=False)
         model.load_state_dict(state["model"])
@@ -145,6 +156,7 @@ def fit(
         step = int(state["step"])
         if average is not None:
             average.values = [v.to(device) for v in state.get("average", average.values)]
+        start = [v.to(device) for v in state.get("start", start)]
         log.info("resumed %s at step %d", checkpoint, step)
     # A resumed run continues with fresh but reproducible batches: the seed mixes in the step.
     rng = np.random.default_rng([config.seed, step])
@@ -162,8 +174,12 @@ def fit(
             group["lr"] = config.rate(step)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
             value = loss(sample(rng).to(device))
+        objective = value
+        if start:
+            drift = sum(((p - p0) ** 2).sum() for p, p0 in zip(trainable, start, strict=True))
+            objective = value + config.anchor * drift
         optimizer.zero_grad(set_to_none=True)
-        value.backward()
+        objective.backward()
         torch.nn.utils.clip_grad_norm_(trainable, config.grad_clip)
         optimizer.step()
         step += 1
@@ -179,6 +195,8 @@ def fit(
             state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step}
             if average is not None:
                 state["average"] = average.values
+            if start:
+                state["start"] = start
             write_atomically(checkpoint, lambda tmp, state=state: torch.save(state, tmp))
         if select is not None and ((config.select_every and step % config.select_every == 0) or last):
             with average.swapped_in() if average is not None else contextlib.nullcontext():

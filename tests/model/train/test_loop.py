@@ -50,3 +50,23 @@ def test_moving_average_decay_is_checked():
         FitConfig(ema=1.0)
     with pytest.raises(InvalidInputError, match="ema"):
         FitConfig(ema=-0.1)
+
+
+def test_anchor_pulls_the_trained_weight_toward_its_start_and_reports_the_loss_alone():
+    # Minimizing (w - 1)^2 + a * w^2 from w = 0 ends at w = 1 / (1 + a).
+    events: list[dict] = []
+    model = nn.Linear(1, 1, bias=False)
+    nn.init.zeros_(model.weight)
+    config = FitConfig(steps=400, batch_size=1, learning_rate=0.01, anchor=1.0, event_every=10)
+    fit(model, model.parameters(), lambda rng: _NoBatch(), lambda batch: ((model.weight - 1.0) ** 2).sum(),
+        config, on_event=events.append)  # fmt: skip
+    assert model.weight.item() == pytest.approx(0.5, abs=0.03)
+    assert events[-1]["loss"] == pytest.approx(0.25, abs=0.03)  # without the penalty (0.25 more)
+    _, _, free = _run(FitConfig(steps=400, batch_size=1, learning_rate=0.01), select=False)
+    assert free == pytest.approx(1.0, abs=0.03)
+
+
+@pytest.mark.parametrize("strength", [-0.1, float("inf"), float("nan")])
+def test_anchor_strength_is_checked(strength):
+    with pytest.raises(InvalidInputError, match="anchor"):
+        FitConfig(anchor=strength)
