@@ -13,7 +13,7 @@ thread: 449 -> 250 ms), since f_s and f_m run over 4 support windows per step in
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -37,6 +37,12 @@ from metacontroller.model.train.loop import FitConfig, check_anchor, fit
 from metacontroller.model.weights import Backbone
 
 
+def native_bf16() -> bool:
+    """Whether this CPU computes bf16 in hardware (AMX or AVX512-BF16). Elsewhere autocast emulates it: on
+    an AVX2-only EPYC a wolf fine-tuning step took 11.5 s in bf16 and 1.3 s in fp32."""
+    return torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported()
+
+
 @dataclass(frozen=True)
 class FinetuneConfig:
     steps: int = 1200
@@ -56,10 +62,10 @@ class FinetuneConfig:
     """Report progress every this many steps."""
     select_every: int = 0
     """With a selector, score a snapshot every this many steps (and at the end); keep the best."""
-    bf16: bool = True
-    """bf16 autocast of forward and backward. On this project's CPUs (AMX) a step took 1.2 s instead of
-    3.0 s, and over 50 synthetic steps the loss stayed within 0.7% of fp32's
-    (``python -m metacontroller.model.nn.bench --train-precision``)."""
+    bf16: bool = field(default_factory=native_bf16)
+    """bf16 autocast of forward and backward; by default where the CPU computes bf16 natively. On the
+    project's AMX CPUs a step took 1.2 s instead of 3.0 s, and over 50 synthetic steps the loss stayed
+    within 0.7% of fp32's (``python -m metacontroller.model.nn.bench --train-precision``)."""
     ema: float = 0.0
     """Decay of a moving average of the adapter's parameters, which selection scores and the adapter
     holds (0: off; `FitConfig.ema`)."""
