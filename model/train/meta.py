@@ -85,7 +85,9 @@ class TrainConfig:
     thirteenth session), so it is off by default."""
     balance: Literal["task", "embodiment"] = "task"
     """What a row is drawn uniformly over: "task" (the paper: a robot with 10 tasks gets 10 times the rows of
-    a robot with one) or "embodiment" (a robot first, then one of its tasks)."""
+    a robot with one) or "embodiment" (a robot first, then one of its tasks). v9 continued on the 29 tasks
+    with "embodiment" (v14) scored 28.0 against v12's 29.8 with "task" (results/README.md, twenty-fifth
+    session)."""
     tasks: tuple[str, ...] = ()
     """Training tasks to use (default: every training task that has data, except those demonstrated by an
     expert in `UNIMITABLE_EXPERTS`)."""
