@@ -67,7 +67,9 @@ class FitConfig:
     the selection scores of nearby snapshots still jumped (hop: 35, 34, 64, 4 at steps 300 ... 1,200)."""
     anchor: float = 0.0
     """Strength of a pull of the trained parameters toward where they started (L2-SP): each step minimizes
-    the loss + anchor * sum((p - p_start)^2), and reports the loss alone (0: off)."""
+    the loss + anchor * sum((p - p_start)^2), and reports the loss alone (0: off). On our wolf walk adapter
+    (backbone v12, seed 0) 1e-4 and 1e-3 raised the open-loop error on unseen trajectories 0.115 -> 0.122
+    / 0.154 and scored -1.7 / 7.9 (3.8 without): off by default (results/README.md)."""
     max_minutes: float = 0.0
     """Stop after this many minutes (a normal end: checkpointed, selected, reported); 0: no limit."""
     device: str = "cpu"
