@@ -10,7 +10,7 @@ class _NoBatch:
         return self
 
 
-def _run(config: FitConfig, select: bool = True) -> tuple[list[float], dict, float]:
+def _run(config: FitConfig, select: bool = True, on_event=None) -> tuple[list[float], dict, float]:
     """Fit one weight from 0 toward 1; return the raw weight before every step, the metrics and the kept
     weight. Selection scores the weight itself."""
     model = nn.Linear(1, 1, bias=False)
@@ -22,7 +22,7 @@ def _run(config: FitConfig, select: bool = True) -> tuple[list[float], dict, flo
         return _NoBatch()
 
     metrics = fit(model, model.parameters(), sample, lambda batch: ((model.weight - 1.0) ** 2).sum(), config,
-                  select=(lambda: model.weight.item()) if select else None)  # fmt: skip
+                  select=(lambda: model.weight.item()) if select else None, on_event=on_event)  # fmt: skip
     return raw, metrics, model.weight.item()
 
 
@@ -55,12 +55,9 @@ def test_moving_average_decay_is_checked():
 def test_anchor_pulls_the_trained_weight_toward_its_start_and_reports_the_loss_alone():
     # Minimizing (w - 1)^2 + a * w^2 from w = 0 ends at w = 1 / (1 + a).
     events: list[dict] = []
-    model = nn.Linear(1, 1, bias=False)
-    nn.init.zeros_(model.weight)
     config = FitConfig(steps=400, batch_size=1, learning_rate=0.01, anchor=1.0, event_every=10)
-    fit(model, model.parameters(), lambda rng: _NoBatch(), lambda batch: ((model.weight - 1.0) ** 2).sum(),
-        config, on_event=events.append)  # fmt: skip
-    assert model.weight.item() == pytest.approx(0.5, abs=0.03)
+    _, _, anchored = _run(config, select=False, on_event=events.append)
+    assert anchored == pytest.approx(0.5, abs=0.03)
     assert events[-1]["loss"] == pytest.approx(0.25, abs=0.03)  # without the penalty (0.25 more)
     _, _, free = _run(FitConfig(steps=400, batch_size=1, learning_rate=0.01), select=False)
     assert free == pytest.approx(1.0, abs=0.03)
