@@ -1,13 +1,15 @@
 """CPU throughput of meta-training steps and latency of serving steps.
 
 ``python -m metacontroller.model.nn.bench`` prints episodes/s (forward + backward + AdamW step) for a few
-sizes, in fp32 and under bf16 autocast, and the per-step latency of ``StepPolicy``.
+sizes, in fp32 and under bf16 autocast (``--precision``: emulated bf16 on an AVX2-only CPU is ~9x slower),
+and the per-step latency of ``StepPolicy``.
 
-``python -m metacontroller.model.nn.bench --serving`` prints, for the CPU-sized model at J=5 (reacher_four's
-layout) and J=16 with 2,500 demo keys per joint, single-threaded, the wall-clock p50/p99 and the CPU time
-(``time.thread_time``) p50/p99 of one control step for ``StepPolicy`` (the exact reference path) and for
-``FastStepPolicy`` in fp32 and in bf16. The variants run interleaved step by step, so background load
-on the machine hits all of them alike; wall time includes waiting for a core, CPU time does not.
+``python -m metacontroller.model.nn.bench --serving`` prints, for the CPU-sized model on the token layouts of
+reacher_four, hopper and wolf with 2,500 demo keys per joint, single-threaded, the wall-clock p50/p99 and
+the CPU time (``time.thread_time``) p50/p99 of one control step for ``StepPolicy`` (the exact reference
+path) and for ``FastStepPolicy`` in fp32 and in bf16. The variants run interleaved step by step, so
+background load on the machine hits all of them alike; wall time includes waiting for a core, CPU time
+does not.
 
 ``python -m metacontroller.model.nn.bench --train-precision`` trains the CPU-sized model for 50 steps on
 synthetic batches in fp32 and under bf16 autocast from the same seed and batches, both for meta-training
@@ -25,7 +27,7 @@ from dataclasses import replace
 import torch
 
 from .adapters import freeze_shared, model_for_new_slot
-from .batch import GLOBAL, HINGE, TokenLayout
+from .batch import GLOBAL, HINGE, SLIDE, TokenLayout
 from .config import ModelConfig
 from .inference import StepPolicy, prepare
 from .model import MetaController
@@ -131,18 +133,29 @@ def _percentiles(samples: list[float]) -> tuple[float, float]:
     return ordered[len(ordered) // 2] * 1e3, ordered[min(len(ordered) - 1, int(len(ordered) * 0.99))] * 1e3
 
 
-def serving_latency(config: ModelConfig, J: int, support_keys: int = 2500,
+SERVING_LAYOUTS = {
+    # (token kinds, actuated tokens) of three held-out robots, as their MJCF files tokenize.
+    "reacher_four": ([HINGE] * 4 + [GLOBAL], range(4)),
+    "hopper": ([SLIDE, SLIDE] + [HINGE] * 5 + [GLOBAL], range(3, 7)),
+    "wolf": ([SLIDE, SLIDE] + [HINGE] * 13, range(3, 15)),
+}
+
+
+def serving_latency(config: ModelConfig, robot: str, support_keys: int = 2500,
                     steps: int = 200) -> dict[str, dict[str, tuple[float, float]]]:
     """Per-step latency of the serving paths, interleaved: name -> {"wall": (p50, p99), "cpu": (p50, p99)}.
 
-    J=5 is reacher_four's layout (4 hinges and an extras token); other J alternate hinge and slide. Each
-    path runs ``steps`` timed steps after a full window of untimed ones (the steady, sliding state).
+    ``robot`` names a layout of ``SERVING_LAYOUTS``. Each path runs ``steps`` timed steps after a full
+    window of untimed ones (the steady, sliding state).
     """
     torch.manual_seed(0)
     model = MetaController(config).eval()
     T = config.history
-    kind = torch.tensor([HINGE] * 4 + [GLOBAL]) if J == 5 else torch.arange(J) % 2
-    layout = TokenLayout(kind=kind, actuated=kind != GLOBAL, position=torch.arange(J))
+    kinds, actuated_tokens = SERVING_LAYOUTS[robot]
+    J = len(kinds)
+    actuated = torch.zeros(J, dtype=torch.bool)
+    actuated[list(actuated_tokens)] = True
+    layout = TokenLayout(kind=torch.tensor(kinds), actuated=actuated, position=torch.arange(J))
     S = support_keys // T
     cache = prepare(model, torch.randn(1, S, T, J, 3), torch.rand(1, S, T, J) * 2 - 1, layout)
     policies: dict[str, StepPolicy | FastStepPolicy] = {
@@ -165,12 +178,12 @@ def serving_latency(config: ModelConfig, J: int, support_keys: int = 2500,
 
 
 def serving_report(steps: int) -> None:
-    """Log ``serving_latency`` for the CPU-sized model at J=5 and J=16, 2,500 demo keys, one thread."""
+    """Log ``serving_latency`` for the CPU-sized model on each of ``SERVING_LAYOUTS``, one thread."""
     torch.set_num_threads(1)
     config = ModelConfig.small()
-    for J in (5, 16):
-        for name, times in serving_latency(config, J, steps=steps).items():
-            log.info("J=%2d %-26s wall p50 %6.2f p99 %6.2f ms | cpu p50 %6.2f p99 %6.2f ms", J, name,
+    for robot in SERVING_LAYOUTS:
+        for name, times in serving_latency(config, robot, steps=steps).items():
+            log.info("%-12s %-22s wall p50 %6.2f p99 %6.2f ms | cpu p50 %6.2f p99 %6.2f ms", robot, name,
                      *times["wall"], *times["cpu"])
 
 
@@ -181,6 +194,8 @@ def main() -> None:
     parser.add_argument("--serving", action="store_true", help="only the serving step latencies")
     parser.add_argument("--serving-steps", type=int, default=200, help="timed control steps per path")
     parser.add_argument("--train-precision", action="store_true", help="only fp32 vs bf16 loss trajectories")
+    parser.add_argument("--precision", choices=("fp32", "bf16", "both"), default="both",
+                        help="training throughput in fp32, under bf16 autocast, or both")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     if args.serving:
@@ -194,7 +209,7 @@ def main() -> None:
     log.info("threads=%d, batch 16 x (4 support + 4 query) x 10 steps x 10 joints", torch.get_num_threads())
     for hidden, blocks in [(128, 2), (128, 3), (256, 3)]:
         config = ModelConfig(hidden=hidden, blocks=blocks)
-        for bf16 in (False, True):
+        for bf16 in {"fp32": (False,), "bf16": (True,), "both": (False, True)}[args.precision]:
             rate = throughput(config, steps=args.steps, bf16=bf16)
             log.info("hidden %d x %d blocks, %s: %.1f episodes/s", hidden, blocks,
                      "bf16 autocast" if bf16 else "fp32", rate)
