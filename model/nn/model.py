@@ -2,7 +2,10 @@
 
 Shapes: B rows (episodes), N windows per row (S support + Q query), T steps, J tokens, D hidden.
 f_s works on per-step token sets ``(B, N*T, J, D)``; the time stacks f_m, g and h on per-joint streams
-``(B, N*J, T, D)``. Each method below is one stage and is reused by the step-wise inference.
+``(B, N*A, T, D)``. f_s is the only stage that mixes tokens, and the loss reads actuated tokens only, so the
+streams after f_s are the A actuated tokens of each row (``actuated_streams``): an unactuated token's
+stream would feed nothing but its own discarded action (hopper: 4 of 8 tokens).
+Each method below is one stage and is reused by the step-wise inference.
 """
 
 from __future__ import annotations
@@ -16,6 +19,23 @@ from .batch import GLOBAL, HINGE, SLIDE, EpisodeBatch
 from .bc import bc_loss
 from .blocks import Stack, attend, dropout
 from .config import ModelConfig
+
+
+def actuated_streams(actuated: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """actuated (B, J) -> the token index of each row's streams (B, A) and which of them are real (B, A).
+
+    A is the most actuated tokens of any row; a row with fewer is padded with its unactuated tokens (f_m's
+    task slot is per row, so its rows keep one length). Real streams come first, in token order.
+    """
+    order = torch.argsort((~actuated).to(torch.uint8), dim=1, stable=True)[:, :int(actuated.sum(1).max())]
+    return order, actuated.gather(1, order)
+
+
+def gather_streams(x: torch.Tensor, order: torch.Tensor, dim: int) -> torch.Tensor:
+    """The tokens ``order`` (B, A) of x's token axis ``dim`` (x's first axis is B)."""
+    shape = [1] * x.dim()
+    shape[0], shape[dim] = order.shape
+    return x.gather(dim, order.view(shape).expand(*x.shape[:dim], order.shape[1], *x.shape[dim + 1:]))
 
 
 class Matching(nn.Module):
@@ -138,15 +158,25 @@ class MetaController(nn.Module):
         return a.transpose(2, 3)
 
     def predict(self, batch: EpisodeBatch) -> torch.Tensor:
-        """Predicted per-token actions of the query windows (B, Q, T, J); PAD/unactuated tokens are junk."""
+        """Predicted per-token actions of the query windows (B, Q, T, J); 0 on unactuated tokens."""
         S = batch.support_states.shape[1]
         # Support and query share f = f_m . f_s, so both pass through it in one call.
         states = torch.cat([batch.support_states, batch.query_states], dim=1)  # (B, S+Q, T, J, 3)
         x = self.embed(states, batch.kind, batch.actuated, batch.position, batch.embodiment)
-        m = self.motion(self.structure(x, batch.group, batch.embodiment), batch.task)  # (B, S+Q, J, T, D)
-        v_s = self.encode_actions(batch.support_actions)  # (B, S, J, T, D)
-        k, v, mask = self.sigma.keys_values(m[:, :S], v_s, batch.support_valid)
-        return self.decode(self.sigma(m[:, S:], k, v, mask))
+        order, real = actuated_streams(batch.actuated)  # (B, A)
+        z = gather_streams(self.structure(x, batch.group, batch.embodiment), order, 3)  # (B, S+Q, T, A, D)
+        m = self.motion(z, batch.task)  # (B, S+Q, A, T, D)
+        # g, sigma and h have no slots, so from here each actuated token is a row of its own, and the
+        # padding streams of rows with fewer actuated tokens than A are dropped (meta-training: 40%).
+        rows, columns = real.nonzero(as_tuple=True)  # (P,) (row, stream) pairs
+        tokens = order[rows, columns]  # (P,)
+        m = m[rows, :, columns].unsqueeze(2)  # (P, S+Q, 1, T, D)
+        v_s = self.encode_actions(batch.support_actions[rows, :, :, tokens].unsqueeze(-1))  # (P, S, 1, T, D)
+        k, v, mask = self.sigma.keys_values(m[:, :S], v_s, batch.support_valid[rows])
+        actions = self.decode(self.sigma(m[:, S:], k, v, mask))  # (P, Q, T, 1)
+        predicted = actions.new_zeros(batch.query_actions.shape)  # (B, Q, T, J)
+        predicted[rows, :, :, tokens] = actions[..., 0]
+        return predicted
 
     def forward(self, batch: EpisodeBatch) -> torch.Tensor:
         """Episodic meta-learning loss (paper Eq. 7): MSE over actuated tokens of valid query steps."""

@@ -6,8 +6,10 @@ output projection, the attention scale 1/sqrt(hs) into the query rows), turns th
 embedding weight and bias per token, and lays sigma's demo keys and values out for SDPA's fused kernel.
 ``FastStepPolicy`` then does per control step what ``StepPolicy`` does, with the same numbers in fp32:
 embed and f_s for the new step only, f_m over the window, sigma, and h (whose last block runs on the last
-position only: the step returns that position's action). ``step_many`` steps K sessions of one adapter in
-one pass, so sigma streams the demo keys and values once for all of them.
+position only: the step returns that position's action). f_s is the only stage that mixes tokens, so f_m,
+sigma and h run on the streams of the actuated tokens only, whose actions are all that a step returns
+(hopper: 4 of 8 tokens, 1.6x faster). ``step_many`` steps K sessions of one adapter in one pass, so sigma
+streams the demo keys and values once for all of them.
 
 ``dtype=torch.bfloat16`` stores every folded weight and sigma's keys and values in bf16 and runs the whole
 step in bf16 (AMX on this project's CPUs): about as fast as fp32 for one session, ~1.5x faster for 8-16
@@ -125,6 +127,8 @@ class ServingModel:
     """(J, 1, D): projection bias + p_s^E + actuated embedding."""
     structure_mask: torch.Tensor | None
     """(J, J) f_s mask, True = may attend; None when every token sees every token."""
+    actuated: torch.Tensor
+    """(A,) indices of the actuated tokens: the streams that f_m, sigma and h run on."""
     f_s: tuple[DenseBlock, ...]
     f_s_norm: Pair
     time_embedding: torch.Tensor
@@ -134,9 +138,9 @@ class ServingModel:
     sigma_q: Pair
     """(D, D), (D,): 1/sqrt(hs) folded in."""
     keys: torch.Tensor
-    """(J*H, N, hs): valid demo keys, contiguous as SDPA's fused kernel wants them."""
+    """(A*H, N, hs): valid demo keys of the actuated tokens, contiguous as SDPA's fused kernel wants them."""
     values: torch.Tensor
-    """(J*H, N, hs)."""
+    """(A*H, N, hs)."""
     sigma_out: Pair
     h: tuple[DenseBlock, ...]
     h_norm: Pair
@@ -170,11 +174,11 @@ class ServingModel:
         h, h_norm = _stack(model.h, None)
         # Invalid demo steps are masked keys in the reference; dropping them is the same softmax.
         valid = cache.key_mask.reshape(-1)
-        keys = cache.keys[0][:, valid]  # (J*H, N, hs)
-        values = cache.values[0][:, valid]  # (J*H, N, hs)
+        keys = cache.keys[0][:, valid]  # (A*H, N, hs)
+        values = cache.values[0][:, valid]  # (A*H, N, hs)
         return _cast(cls(
             heads=H, history=T, embed_weight=weight.contiguous(), embed_bias=bias.unsqueeze(1).contiguous(),
-            structure_mask=None if bool(mask.all()) else mask,
+            structure_mask=None if bool(mask.all()) else mask, actuated=cache.streams[0],
             f_s=f_s, f_s_norm=f_s_norm, time_embedding=model.time_embedding_m.detach().contiguous(),
             f_m=f_m, f_m_norm=f_m_norm,
             sigma_q=_linear(model.sigma.q, None, torch.full((D,), 1.0 / math.sqrt(D // H))),
@@ -202,14 +206,15 @@ def _cast(value: Any, dtype: torch.dtype) -> Any:
 class FastStepPolicy:
     """``StepPolicy`` on a ``ServingModel``: ``reset()`` at episode start, ``step(state)`` per control step.
 
-    The f_s outputs of the last T steps live in a (J, 2T, D) buffer written twice (at i and i+T), so the
-    window in time order is always the contiguous slice [i+1-L, i+1) of dim 1 without any copy or shift.
+    The actuated tokens' f_s outputs of the last T steps live in an (A, 2T, D) buffer written twice (at i
+    and i+T), so the window in time order is always the contiguous slice [i+1-L, i+1) of dim 1 without any
+    copy or shift.
     """
 
     def __init__(self, serving: ServingModel) -> None:
         self.serving = serving
-        J, _, D = serving.embed_weight.shape
-        self.buffer = torch.zeros(J, 2 * serving.history, D, dtype=serving.dtype)
+        A, D = len(serving.actuated), serving.embed_weight.shape[2]
+        self.buffer = torch.zeros(A, 2 * serving.history, D, dtype=serving.dtype)
         self.length = 0
         self.next = 0
 
@@ -219,11 +224,11 @@ class FastStepPolicy:
         self.next = 0
 
     def step(self, state: torch.Tensor) -> torch.Tensor:
-        """state (J, 3) -> per-token action (J,) for this step; PAD/unactuated entries are junk."""
+        """state (J, 3) -> per-token action (J,) for this step; 0 on the tokens without an actuator."""
         return step_many([self], state.unsqueeze(0))[0]
 
     def push(self, z: torch.Tensor) -> torch.Tensor:
-        """Append this step's f_s output z (J, D) -> the window (J, L, D) in time order, a view."""
+        """Append this step's f_s output z (A, D) -> the window (A, L, D) in time order, a view."""
         T = self.serving.history
         i = self.next
         self.buffer[:, i] = z
@@ -235,7 +240,8 @@ class FastStepPolicy:
 
 @torch.inference_mode()
 def step_many(policies: Sequence[FastStepPolicy], states: torch.Tensor) -> torch.Tensor:
-    """One control step of K sessions of the same ``ServingModel`` at once: states (K, J, 3) -> fp32 (K, J).
+    """One control step of K sessions of the same ``ServingModel`` at once: states (K, J, 3) -> fp32 (K, J),
+    0 on the tokens without an actuator.
 
     Each row equals that policy's own ``step``. sigma's keys and values are streamed once for all K (it
     is memory-bound), and every other op runs once instead of K times. Windows of different lengths
@@ -253,35 +259,38 @@ def step_many(policies: Sequence[FastStepPolicy], states: torch.Tensor) -> torch
     x = x.transpose(0, 1)  # (K, J, D)
     for block in s.f_s:
         x = block(x, H, s.structure_mask)
-    z = F.layer_norm(x, (D,), *s.f_s_norm)  # (K, J, D)
+    z = F.layer_norm(x, (D,), *s.f_s_norm)[:, s.actuated]  # (K, A, D): the streams that get an action
+    A = z.shape[1]
     windows = [p.push(zk) for p, zk in zip(policies, z, strict=True)]
     lengths = [w.shape[1] for w in windows]
     L = max(lengths)
     ragged = min(lengths) != L
     if ragged:  # right-padded to L
-        window = torch.zeros(K, J, L, D, dtype=s.dtype)
+        window = torch.zeros(K, A, L, D, dtype=s.dtype)
         for k, w in enumerate(windows):
             window[k, :, :w.shape[1]] = w
     else:
-        window = torch.stack(windows)  # (K, J, L, D)
-    x = (window + s.time_embedding[:L]).view(K * J, L, D)
+        window = torch.stack(windows)  # (K, A, L, D)
+    x = (window + s.time_embedding[:L]).view(K * A, L, D)
     for block in s.f_m:
         x = block(x, H, causal=True)
-    m = F.layer_norm(x, (D,), *s.f_m_norm)  # (K*J, L, D)
+    m = F.layer_norm(x, (D,), *s.f_m_norm)  # (K*A, L, D)
     hs = D // H
-    # One (J*H, K*L, hs) query matrix per joint and head against that joint's keys: K sessions, one read.
-    q = F.linear(m, *s.sigma_q).view(K, J, L, H, hs).permute(1, 3, 0, 2, 4).reshape(1, J * H, K * L, hs)
+    # One (A*H, K*L, hs) query matrix per joint and head against that joint's keys: K sessions, one read.
+    q = F.linear(m, *s.sigma_q).view(K, A, L, H, hs).permute(1, 3, 0, 2, 4).reshape(1, A * H, K * L, hs)
     # SDPA's fused CPU kernel never writes the (K*L, N) scores: 1.6x faster than bmm-softmax-bmm at
     # K*L=160, N=2500 (equal at K=1). Its fast path wants contiguous 4-d inputs: a transposed view or 3-d
     # tensors ran 3-6x slower.
     keys, values = s.keys.unsqueeze(0), s.values.unsqueeze(0)
     y = F.scaled_dot_product_attention(q, keys, values, scale=1.0)
-    y = y.view(J, H, K, L, hs).permute(2, 0, 3, 1, 4).reshape(K * J, L, D)
-    x = F.linear(y, *s.sigma_out)  # v_hat (K*J, L, D)
+    y = y.view(A, H, K, L, hs).permute(2, 0, 3, 1, 4).reshape(K * A, L, D)
+    x = F.linear(y, *s.sigma_out)  # v_hat (K*A, L, D)
     *first, final = s.h
     for block in first:
         x = block(x, H, causal=True)
-    last = torch.tensor(lengths).repeat_interleave(J) - 1 if ragged else None
-    x = final(x, H, causal=True, last_only=True, last=last)  # (K*J, 1, D)
-    y = F.layer_norm(x.view(K * J, D), (D,), *s.h_norm)
-    return torch.tanh(F.linear(y, *s.head)).view(K, J).float()
+    last = torch.tensor(lengths).repeat_interleave(A) - 1 if ragged else None
+    x = final(x, H, causal=True, last_only=True, last=last)  # (K*A, 1, D)
+    y = F.layer_norm(x.view(K * A, D), (D,), *s.h_norm)
+    actions = torch.zeros(K, J)
+    actions[:, s.actuated] = torch.tanh(F.linear(y, *s.head)).view(K, A).float()
+    return actions

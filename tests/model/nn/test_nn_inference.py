@@ -115,9 +115,17 @@ def test_invalid_demo_steps_are_dropped(config: ModelConfig, model: MetaControll
     cache = prepare(model, support_states, support_actions, layout, valid)
     fast = FastStepPolicy(ServingModel.build(model, cache))
     assert fast.serving.values.shape[1] == int(valid.sum())
+    assert fast.serving.keys.shape[0] == int(layout.actuated.sum()) * config.heads  # actuated streams only
     reference = StepPolicy(model, cache)
     for state in torch.randn(config.history + 2, 5, 3, generator=torch.Generator().manual_seed(3)):
         torch.testing.assert_close(fast.step(state), reference.step(state), rtol=0, atol=1e-5)
+
+
+def test_layout_without_actuated_token_is_refused(config: ModelConfig, model: MetaController) -> None:
+    layout, support_states, support_actions = layout_and_demos(config)
+    layout = replace(layout, actuated=torch.zeros(5, dtype=torch.bool))
+    with pytest.raises(ValueError, match="no actuated token"):
+        prepare(model, support_states, support_actions * 0, layout)
 
 
 def test_bf16_serving_stays_close(perturb) -> None:

@@ -80,6 +80,27 @@ def test_padding_invariance(model: MetaController, batch: EpisodeBatch) -> None:
     torch.testing.assert_close(after[keep], before[keep], rtol=0, atol=1e-6)
 
 
+def test_actuated_streams_equal_every_stream(config: ModelConfig, model: MetaController, perturb) -> None:
+    """predict runs f_m, g, sigma and h on the actuated tokens only; the stages run on every token's
+    stream, as the paper writes them, give the same actions on those tokens."""
+    perturb(model, None, 0)
+    perturb(model, None, 1)
+    batch = random_batch(config, batch_size=4, S=2, Q=2, J=6, seed=5, short_windows=True)
+    assert (batch.actuated.sum(1) != batch.actuated.sum(1).max()).any()  # rows of different counts
+    S = batch.support_states.shape[1]
+    with torch.no_grad():
+        states = torch.cat([batch.support_states, batch.query_states], dim=1)
+        x = model.embed(states, batch.kind, batch.actuated, batch.position, batch.embodiment)
+        m = model.motion(model.structure(x, batch.group, batch.embodiment), batch.task)
+        k, v, mask = model.sigma.keys_values(m[:, :S], model.encode_actions(batch.support_actions),
+                                             batch.support_valid)
+        every = model.decode(model.sigma(m[:, S:], k, v, mask))  # (B, Q, T, J)
+        predicted = model.predict(batch)
+    actuated = batch.actuated[:, None, None, :].expand_as(every)
+    torch.testing.assert_close(predicted[actuated], every[actuated], rtol=0, atol=1e-6)
+    assert bool((predicted[~actuated] == 0).all())
+
+
 @pytest.mark.parametrize("kind", ["embodiment", "task"])
 def test_slot_isolation(config: ModelConfig, model: MetaController, perturb, kind: str) -> None:
     batch = random_batch(config, batch_size=4, S=2, Q=2, J=6, seed=3)
