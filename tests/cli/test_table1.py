@@ -30,7 +30,9 @@ def write_scored_dataset(root: Path, task: str, count: int) -> None:
 
 def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     root = tmp_path / "datasets"
-    write_splits(default_splits(), root)
+    # Two selection states instead of 10: each selection is a rollout per state (CI time).
+    splits = default_splits()
+    write_splits(dataclasses.replace(splits, selection_seeds=splits.selection_seeds[:2]), root)
     write_scored_dataset(root, "reacher_four-easy", count=7)  # 5 demos + 2 to compare open-loop
     write_dataset(root, "pendulum-swingup", count=3)
     env = {**os.environ, "METACONTROLLER_DATASETS": str(root), "OMP_NUM_THREADS": "1"}
