@@ -167,7 +167,8 @@ class MetaController(nn.Module):
         z = gather_streams(self.structure(x, batch.group, batch.embodiment), order, 3)  # (B, S+Q, T, A, D)
         m = self.motion(z, batch.task)  # (B, S+Q, A, T, D)
         # g, sigma and h have no slots, so from here each actuated token is a row of its own, and the
-        # padding streams of rows with fewer actuated tokens than A are dropped (meta-training: 40%).
+        # padding streams of rows with fewer actuated tokens than A drop out (meta-training batches: A is
+        # 9-10 of 10 tokens, 6 of them actuated on average).
         rows, columns = real.nonzero(as_tuple=True)  # (P,) (row, stream) pairs
         tokens = order[rows, columns]  # (P,)
         m = m[rows, :, columns].unsqueeze(2)  # (P, S+Q, 1, T, D)
