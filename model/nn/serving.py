@@ -127,8 +127,8 @@ class ServingModel:
     """(J, 1, D): projection bias + p_s^E + actuated embedding."""
     structure_mask: torch.Tensor | None
     """(J, J) f_s mask, True = may attend; None when every token sees every token."""
-    actuated: torch.Tensor
-    """(A,) indices of the actuated tokens: the streams that f_m, sigma and h run on."""
+    streams: torch.Tensor
+    """(A,) indices of the actuated tokens, the streams that f_m, sigma and h run on (as ``DemoCache``'s)."""
     f_s: tuple[DenseBlock, ...]
     f_s_norm: Pair
     time_embedding: torch.Tensor
@@ -178,7 +178,7 @@ class ServingModel:
         values = cache.values[0][:, valid]  # (A*H, N, hs)
         return _cast(cls(
             heads=H, history=T, embed_weight=weight.contiguous(), embed_bias=bias.unsqueeze(1).contiguous(),
-            structure_mask=None if bool(mask.all()) else mask, actuated=cache.streams[0],
+            structure_mask=None if bool(mask.all()) else mask, streams=cache.streams[0],
             f_s=f_s, f_s_norm=f_s_norm, time_embedding=model.time_embedding_m.detach().contiguous(),
             f_m=f_m, f_m_norm=f_m_norm,
             sigma_q=_linear(model.sigma.q, None, torch.full((D,), 1.0 / math.sqrt(D // H))),
@@ -213,7 +213,7 @@ class FastStepPolicy:
 
     def __init__(self, serving: ServingModel) -> None:
         self.serving = serving
-        A, D = len(serving.actuated), serving.embed_weight.shape[2]
+        A, D = len(serving.streams), serving.embed_weight.shape[2]
         self.buffer = torch.zeros(A, 2 * serving.history, D, dtype=serving.dtype)
         self.length = 0
         self.next = 0
@@ -259,7 +259,7 @@ def step_many(policies: Sequence[FastStepPolicy], states: torch.Tensor) -> torch
     x = x.transpose(0, 1)  # (K, J, D)
     for block in s.f_s:
         x = block(x, H, s.structure_mask)
-    z = F.layer_norm(x, (D,), *s.f_s_norm)[:, s.actuated]  # (K, A, D): the streams that get an action
+    z = F.layer_norm(x, (D,), *s.f_s_norm)[:, s.streams]  # (K, A, D): the streams that get an action
     A = z.shape[1]
     windows = [p.push(zk) for p, zk in zip(policies, z, strict=True)]
     lengths = [w.shape[1] for w in windows]
@@ -292,5 +292,5 @@ def step_many(policies: Sequence[FastStepPolicy], states: torch.Tensor) -> torch
     x = final(x, H, causal=True, last_only=True, last=last)  # (K*A, 1, D)
     y = F.layer_norm(x.view(K * A, D), (D,), *s.h_norm)
     actions = torch.zeros(K, J)
-    actions[:, s.actuated] = torch.tanh(F.linear(y, *s.head)).view(K, A).float()
+    actions[:, s.streams] = torch.tanh(F.linear(y, *s.head)).view(K, A).float()
     return actions
