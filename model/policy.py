@@ -30,6 +30,7 @@ from metacontroller.model.nn.adapters import model_from_adapter
 from metacontroller.model.nn.batch import TokenLayout
 from metacontroller.model.nn.inference import prepare
 from metacontroller.model.nn.serving import FastStepPolicy, ServingModel, step_many
+from metacontroller.model.suite.environment import Observation
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.weights import Backbone
 
@@ -76,6 +77,9 @@ class AdapterRuntime:
     def new_policy(self) -> "Policy":
         return Policy(self)
 
+    def new_group(self) -> "PolicyGroup":
+        return PolicyGroup(self)
+
 
 class Policy:
     """One control session. Not thread-safe: one caller at a time."""
@@ -104,6 +108,29 @@ class Policy:
         array = tokens.numpy().astype(np.float64)
         array[~self.runtime.spec.actuated_mask] = 0.0
         return self.codec.decode(array)
+
+
+class PolicyGroup:
+    """Sessions of one runtime stepped together (a `LockstepController`): the rollouts of selection and
+    evaluation, one session per initial state. Each session's actions are its own `Policy.act`'s up to
+    float summation order."""
+
+    def __init__(self, runtime: AdapterRuntime) -> None:
+        self.runtime = runtime
+        self.policies: list[Policy] = []
+
+    def start(self, episodes: int) -> None:
+        self.policies = [Policy(self.runtime) for _ in range(episodes)]
+
+    def act_all(self, observations: Sequence[Observation]) -> np.ndarray:
+        """One observation per session -> actuator controls (sessions, nu)."""
+        if len(observations) != len(self.policies):
+            raise ValueError(f"{len(observations)} observations for {len(self.policies)} sessions")
+        use_serving_threads()
+        states = torch.stack([p.observe(o.qpos, o.qvel, o.extras)
+                              for p, o in zip(self.policies, observations, strict=True)])  # fmt: skip
+        tokens = step_together(self.policies, states)
+        return np.stack([p.decode(t) for p, t in zip(self.policies, tokens, strict=True)])
 
 
 def use_serving_threads() -> None:

@@ -41,8 +41,8 @@ def task_runtime(backbone: Backbone, adapter: Adapter, task: str, demos: list[Tr
 
 def evaluate(backbone: Backbone, adapter: Adapter, task: str, demos: list[Trajectory], seeds,
              action_noise: float = 0.0, video=None) -> Rollouts:  # fmt: skip
-    policy = task_runtime(backbone, adapter, task, demos).new_policy()
-    return rollout(task, policy, seeds, action_noise=action_noise, video=video)
+    group = task_runtime(backbone, adapter, task, demos).new_group()  # every seed's episode at once
+    return rollout(task, group, seeds, action_noise=action_noise, video=video)
 
 
 def seen_task_adapter(

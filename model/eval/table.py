@@ -33,6 +33,7 @@ from metacontroller.model.eval.baselines.metamorph import FinetuneMode, finetune
 from metacontroller.model.eval.fewshot import demo_ids, demonstrations, finetune_on_task, score, task_runtime
 from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
 from metacontroller.model.eval.rollout import Controller, rollout
+from metacontroller.model.policy import Policy
 from metacontroller.model.suite import TASKS, embodiment_spec
 from metacontroller.model.train.finetune import FinetuneConfig
 from metacontroller.model.train.loop import FitConfig, check_anchor
@@ -293,7 +294,9 @@ def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, s
             continue
         path.parent.mkdir(parents=True, exist_ok=True)
         controller, train = _train(method, task, replace(config, seed=seed), sources, path.parent, event)
-        returns = rollout(task, controller, seeds)
+        # Ours steps the evaluation episodes together (`PolicyGroup`), the baselines one at a time.
+        together = controller.runtime.new_group() if isinstance(controller, Policy) else controller
+        returns = rollout(task, together, seeds)
         result = score(task, returns)
         unseen = unseen_trajectories(task, demo_ids(config.shots), OPEN_LOOP_TRAJECTORIES)
         runs[seed] = {"seed": seed, "normalized_mean": result.normalized_mean,

@@ -42,6 +42,23 @@ def test_finetune_trains_only_the_adapter_and_serves(tiny_backbone, tmp_path):
         obs, _ = env.step(action)
 
 
+def test_a_policy_group_steps_like_its_policies(tiny_backbone):
+    env, demos = rollout_demos("reacher_four-easy", count=3)
+    adapter = finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(steps=2, batch_size=2))
+    runtime = AdapterRuntime(tiny_backbone, adapter, env.spec, demos)
+    group, alone = runtime.new_group(), [runtime.new_policy() for _ in range(3)]
+    group.start(3)
+    observations = [env.reset(seed=seed) for seed in range(3)]
+    for step in range(12):  # past the 10-step history window
+        together = group.act_all(observations)
+        for k, (policy, obs) in enumerate(zip(alone, observations, strict=True)):
+            np.testing.assert_allclose(together[k], policy.act(obs.qpos, obs.qvel, obs.extras), atol=1e-5)
+        observations = [dataclasses.replace(o, qpos=o.qpos + 0.01 * (step + k))
+                        for k, o in enumerate(observations)]  # fmt: skip
+    with pytest.raises(ValueError, match="2 observations for 3 sessions"):
+        group.act_all(observations[:2])
+
+
 def test_adapter_from_another_backbone_is_refused(tiny_backbone, tmp_path):
     env, demos = rollout_demos("pendulum-swingup", count=2, steps=20)
     adapter = finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(steps=1, batch_size=1))
