@@ -19,6 +19,7 @@ metacontroller.model.nn.bench --serving`.
 
 import os
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -30,9 +31,11 @@ from metacontroller.model.nn.adapters import model_from_adapter
 from metacontroller.model.nn.batch import TokenLayout
 from metacontroller.model.nn.inference import prepare
 from metacontroller.model.nn.serving import FastStepPolicy, ServingModel, step_many
-from metacontroller.model.suite.environment import Observation
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.weights import Backbone
+
+if TYPE_CHECKING:  # the suite (dm_control, MuJoCo's task models) is for rollouts, not for serving
+    from metacontroller.model.suite.environment import Observation
 
 SERVING_THREADS = 1
 """torch intra-op threads of a thread serving control steps (see the module docstring)."""
@@ -122,7 +125,7 @@ class PolicyGroup:
     def start(self, episodes: int) -> None:
         self.policies = [Policy(self.runtime) for _ in range(episodes)]
 
-    def act_all(self, observations: Sequence[Observation]) -> np.ndarray:
+    def act_all(self, observations: Sequence["Observation"]) -> np.ndarray:
         """One observation per session -> actuator controls (sessions, nu)."""
         if len(observations) != len(self.policies):
             raise ValueError(f"{len(observations)} observations for {len(self.policies)} sessions")
