@@ -115,8 +115,8 @@ class Policy:
 
 class PolicyGroup:
     """Sessions of one runtime stepped together (a `LockstepController`): the rollouts of selection and
-    evaluation, one session per initial state. Each session's actions are its own `Policy.act`'s up to
-    float summation order."""
+    evaluation, one session per initial state, and open-loop errors, one per expert trajectory. Each
+    session's actions are its own `Policy.act`'s up to float summation order."""
 
     def __init__(self, runtime: AdapterRuntime) -> None:
         self.runtime = runtime

@@ -17,7 +17,8 @@ import numpy as np
 from metacontroller.model.data.episodes import Demo
 from metacontroller.model.data.format import Trajectory
 from metacontroller.model.data.store import TaskDataset
-from metacontroller.model.eval.rollout import Controller
+from metacontroller.model.eval.rollout import LockstepController
+from metacontroller.model.suite.environment import Observation
 
 
 @dataclass(frozen=True)
@@ -32,19 +33,25 @@ class OpenLoopError:
     """Pearson correlation of the policy's and the expert's controls."""
 
 
-def open_loop_error(controller: Controller, trajectories: Sequence[Demo], steps: int = 0) -> OpenLoopError:
-    """Any method's controller (ours' `Policy`, a baseline's); it is reset (empty history) before every
-    trajectory. `steps` > 0 compares only each trajectory's first steps."""
+def open_loop_error(controller: LockstepController, trajectories: Sequence[Demo],
+                    steps: int = 0) -> OpenLoopError:
+    """Any method's controller (ours' `PolicyGroup`, a baseline's), fed all trajectories side by side, one
+    new episode each. `steps` > 0 compares only each trajectory's first steps."""
     if not trajectories:
         raise ValueError("open-loop error needs at least one trajectory")
-    predicted, expert = [], []
-    for trajectory in trajectories:
-        controller.reset()
-        length = min(steps, len(trajectory.action)) if steps else len(trajectory.action)
-        for t in range(length):
-            predicted.append(controller.act(trajectory.qpos[t], trajectory.qvel[t], trajectory.extras[t]))
-        expert.append(np.asarray(trajectory.action[:length], dtype=np.float64))
-    ours, theirs = np.asarray(predicted, dtype=np.float64), np.concatenate(expert)
+    lengths = [min(steps, len(t.action)) if steps else len(t.action) for t in trajectories]
+    predicted: list[list[np.ndarray]] = [[] for _ in trajectories]
+    controller.start(len(trajectories))
+    for t in range(max(lengths)):
+        # A trajectory that has ended repeats its last state; those steps' actions are not compared.
+        at = [min(t, n - 1) for n in lengths]
+        actions = controller.act_all([Observation(d.qpos[i], d.qvel[i], d.extras[i])
+                                      for d, i in zip(trajectories, at, strict=True)])  # fmt: skip
+        for k, n in enumerate(lengths):
+            if t < n:
+                predicted[k].append(actions[k])
+    expert = [np.asarray(d.action[:n], dtype=np.float64) for d, n in zip(trajectories, lengths, strict=True)]
+    ours, theirs = np.concatenate([np.asarray(p) for p in predicted]), np.concatenate(expert)
     return OpenLoopError(steps=len(theirs), mse=float(((ours - theirs) ** 2).mean()),
                          zero_mse=float((theirs**2).mean()),
                          correlation=float(np.corrcoef(ours.ravel(), theirs.ravel())[0, 1]))  # fmt: skip

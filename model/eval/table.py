@@ -32,8 +32,7 @@ from metacontroller.model.eval.baselines.fsdt import FSDTConfig, train_fsdt
 from metacontroller.model.eval.baselines.metamorph import FinetuneMode, finetune_metamorph
 from metacontroller.model.eval.fewshot import demo_ids, demonstrations, finetune_on_task, score, task_runtime
 from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
-from metacontroller.model.eval.rollout import Controller, rollout
-from metacontroller.model.policy import Policy
+from metacontroller.model.eval.rollout import LockstepController, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
 from metacontroller.model.train.finetune import FinetuneConfig
 from metacontroller.model.train.loop import FitConfig, check_anchor
@@ -226,7 +225,7 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
 
 
 def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_dir: Path,
-           on_event: Callable[[dict[str, Any]], None]) -> tuple[Controller, dict[str, Any]]:
+           on_event: Callable[[dict[str, Any]], None]) -> tuple[LockstepController, dict[str, Any]]:
     """One few-shot training run at the config's one state-noise level: the trained method's controller and
     its training metrics. Ours saves its adapter in `cell_dir`."""
     (state_noise,) = config.state_noise
@@ -240,11 +239,11 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
                                          state_noise=state_noise, anchor=config.anchor)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
-        return task_runtime(backbone, adapter, task, demos).new_policy(), dict(adapter.metadata["metrics"])
+        return task_runtime(backbone, adapter, task, demos).new_group(), dict(adapter.metadata["metrics"])
     spec = embodiment_spec(TASKS[task].embodiment)
     selection = load_splits().selection_seeds
 
-    def select(controller: Controller) -> float:
+    def select(controller: LockstepController) -> float:
         return rollout(task, controller, selection).mean
 
     chosen = select if config.select_every else None
@@ -294,9 +293,7 @@ def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, s
             continue
         path.parent.mkdir(parents=True, exist_ok=True)
         controller, train = _train(method, task, replace(config, seed=seed), sources, path.parent, event)
-        # Ours steps the evaluation episodes together (`PolicyGroup`), the baselines one at a time.
-        together = controller.runtime.new_group() if isinstance(controller, Policy) else controller
-        returns = rollout(task, together, seeds)
+        returns = rollout(task, controller, seeds)
         result = score(task, returns)
         unseen = unseen_trajectories(task, demo_ids(config.shots), OPEN_LOOP_TRAJECTORIES)
         runs[seed] = {"seed": seed, "normalized_mean": result.normalized_mean,

@@ -70,9 +70,9 @@ def run(args: Args) -> int:
         if not trajectories:
             raise SystemExit(f"{task} has no trajectories outside the support to compare with")
         runtime = task_runtime(backbone, adapter, task, demos)
-        error = open_loop_error(runtime.new_policy(), trajectories, args.open_loop_steps)
+        error = open_loop_error(runtime.new_group(), trajectories, args.open_loop_steps)
         negated = task_runtime(backbone, adapter, task, negated_actions(demos))
-        negated_mse = open_loop_error(negated.new_policy(), trajectories, args.open_loop_steps).mse
+        negated_mse = open_loop_error(negated.new_group(), trajectories, args.open_loop_steps).mse
         ids = [t.meta.index for t in trajectories]
         report = {"task": task, "trajectories": ids, **asdict(error), "negated_support_mse": negated_mse}
         print(json.dumps(report))

@@ -1,4 +1,4 @@
-"""Table-1 baselines behind the rollout controller interface (reset / act): FS-DT and MetaMorph."""
+"""Table-1 baselines behind the lockstep rollout interface (start / act_all): FS-DT and MetaMorph."""
 
 from metacontroller.model.eval.baselines.common import TokenController
 from metacontroller.model.eval.baselines.fsdt import FSDT, FSDTConfig, FSDTController, train_fsdt

@@ -59,21 +59,21 @@ class FSDT(nn.Module):
 
 
 class FSDTController(TokenController):
-    """Keeps the last `history` normalized states; the action is the prediction at the newest one."""
+    """Keeps every episode's last `history` normalized states; the action is the prediction at the newest."""
 
     def __init__(self, model: FSDT, spec: EmbodimentSpec, normalizer: Normalizer) -> None:
         super().__init__(spec, normalizer)
         self.model = model
-        self.window: deque[torch.Tensor] = deque(maxlen=model.config.history)
+        self.window: deque[torch.Tensor] = deque(maxlen=model.config.history)  # of (K, J, 3)
 
-    def reset(self) -> None:
+    def start(self, episodes: int) -> None:
         self.window.clear()
 
-    def predict(self, state: torch.Tensor) -> torch.Tensor:
-        self.window.append(state)
+    def predict(self, states: torch.Tensor) -> torch.Tensor:
+        self.window.append(states)
         # Positions 0..L-1, as a training window sees its first L steps.
-        states = torch.stack(tuple(self.window))[None, None]  # (1, 1, L, J, 3)
-        return self.model(states)[0, 0, -1]
+        history = torch.stack(tuple(self.window), dim=1)[:, None]  # (K, 1, L, J, 3)
+        return self.model(history)[:, 0, -1]
 
 
 def train_fsdt(

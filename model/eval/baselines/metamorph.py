@@ -34,8 +34,9 @@ class MetaMorphController(TokenController):
                        torch.from_numpy(spec.actuated_mask).view(1, J),
                        torch.arange(J).view(1, J), torch.zeros(1, J, dtype=torch.long))  # fmt: skip
 
-    def predict(self, state: torch.Tensor) -> torch.Tensor:
-        return self.model(state[None, None], *self.layout)[0, 0]
+    def predict(self, states: torch.Tensor) -> torch.Tensor:
+        K = states.shape[0]
+        return self.model(states[:, None], *(x.expand(K, -1) for x in self.layout))[:, 0]
 
 
 def head_parameters(model: MetaMorph) -> list[nn.Parameter]:

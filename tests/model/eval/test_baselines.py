@@ -35,13 +35,32 @@ def metamorph(tmp_path_factory):
 
 
 def drive(env, controller, steps: int = 12) -> None:
-    controller.reset()
+    controller.start(1)
     obs = env.reset(seed=7)
     low, high = env.action_bounds()
     for _ in range(steps):
-        action = controller.act(obs.qpos, obs.qvel, obs.extras)
+        (action,) = controller.act_all([obs])
         assert action.shape == (env.spec.nu,) and np.all((low <= action) & (action <= high))
         obs, _ = env.step(action)
+
+
+def assert_lockstep_rows_match_single_episodes(env, controller, steps: int = 5) -> None:
+    """Episodes stepped together get the actions each would get alone."""
+    seeds = (3, 4)
+    trajectories = []
+    for seed in seeds:  # each episode's own states, driven by the controller alone
+        controller.start(1)
+        obs, states, actions = env.reset(seed=seed), [], []
+        for _ in range(steps):
+            states.append(obs)
+            (action,) = controller.act_all([obs])
+            actions.append(action)
+            obs, _ = env.step(action)
+        trajectories.append((states, np.stack(actions)))
+    controller.start(len(seeds))
+    together = np.stack([controller.act_all([states[t] for states, _ in trajectories]) for t in range(steps)])
+    for k, (_, alone) in enumerate(trajectories):
+        np.testing.assert_allclose(together[:, k], alone, atol=1e-5)
 
 
 def test_loss_counts_only_actuated_tokens_of_valid_steps():
@@ -71,8 +90,9 @@ def test_fsdt_learns_keeps_the_selected_snapshot_and_acts(unseen):
         assert torch.equal(v, snapshots[1][k]), f"{k} is not the selected snapshot's"
     drive(env, controller, steps=6)
     assert len(controller.window) == TINY_FSDT.history
-    controller.reset()
+    controller.start(2)
     assert not controller.window
+    assert_lockstep_rows_match_single_episodes(env, controller)
 
 
 def test_fsdt_is_causal_in_time(unseen):
@@ -146,6 +166,7 @@ def test_metamorph_finetunes_on_an_unseen_robot_and_acts(metamorph, unseen, mode
     assert not torch.equal(after["head.weight"], before["head.weight"]) and trunk_moved == (mode == "full")
     assert metrics["mode"] == mode
     drive(env, controller)
+    assert_lockstep_rows_match_single_episodes(env, controller)
 
 
 def test_metamorph_keeps_a_seen_robots_normalizer(metamorph):

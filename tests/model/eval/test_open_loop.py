@@ -33,15 +33,26 @@ def tuned():
 @pytest.fixture(scope="module")
 def policy_and_demos(tuned):
     backbone, adapter, spec, demos = tuned
-    return AdapterRuntime(backbone, adapter, spec, demos[:2]).new_policy(), demos
+    return AdapterRuntime(backbone, adapter, spec, demos[:2]).new_group(), demos
 
 
-def test_open_loop_error_restarts_the_policy_for_every_trajectory(policy_and_demos):
+def test_open_loop_error_gives_every_trajectory_an_episode_of_its_own(policy_and_demos):
     policy, demos = policy_and_demos
     once = open_loop_error(policy, [demos[2]])
-    twice = open_loop_error(policy, [demos[2], demos[2]])  # a history kept across them would differ
+    twice = open_loop_error(policy, [demos[2], demos[2]])  # a history shared between them would differ
     assert twice.steps == 2 * once.steps == 40
-    assert twice.mse == pytest.approx(once.mse) and twice.correlation == pytest.approx(once.correlation)
+    # Up to float summation order: sessions stepped together (`step_many`).
+    assert twice.mse == pytest.approx(once.mse, rel=1e-4)
+    assert twice.correlation == pytest.approx(once.correlation, rel=1e-4)
+
+
+def test_open_loop_error_over_trajectories_of_different_lengths(policy_and_demos):
+    policy, demos = policy_and_demos
+    short = Demo(demos[1].qpos[:7], demos[1].qvel[:7], demos[1].extras[:7], demos[1].action[:7])
+    both = open_loop_error(policy, [short, demos[2]])
+    alone = [open_loop_error(policy, [d]) for d in (short, demos[2])]
+    assert both.steps == 7 + 20
+    assert both.mse == pytest.approx((7 * alone[0].mse + 20 * alone[1].mse) / 27, rel=1e-4)
 
 
 def test_open_loop_error_compares_the_first_steps_against_the_expert_scale(policy_and_demos):
@@ -63,5 +74,5 @@ def test_negated_support_negates_the_token_actions_and_changes_what_a_random_bac
         assert np.allclose(codec.encode(flipped.action), -codec.encode(original.action))
     runtime = AdapterRuntime(backbone, adapter, spec, demos[:2])
     flipped = AdapterRuntime(backbone, adapter, spec, negated)
-    assert open_loop_error(flipped.new_policy(), [demos[2]]).mse != pytest.approx(
-        open_loop_error(runtime.new_policy(), [demos[2]]).mse)
+    assert open_loop_error(flipped.new_group(), [demos[2]]).mse != pytest.approx(
+        open_loop_error(runtime.new_group(), [demos[2]]).mse)

@@ -6,32 +6,7 @@ from metacontroller.model.eval.scores import normalize
 
 
 class Constant:
-    def __init__(self, value: float) -> None:
-        self.value, self.resets = value, 0
-
-    def reset(self) -> None:
-        self.resets += 1
-
-    def act(self, qpos, qvel, extras=None):
-        return np.full(1, self.value)
-
-
-def test_rollout_is_deterministic_per_seed_and_resets_the_controller():
-    controller = Constant(0.0)
-    first = rollout("pendulum-spin", controller, seeds=[5, 6])
-    again = rollout("pendulum-spin", controller, seeds=[5, 6])
-    assert first.returns == again.returns and controller.resets == 4
-    assert len(first.returns) == 2 and first.stderr >= 0.0
-
-
-def test_action_noise_changes_the_outcome():
-    calm = rollout("pendulum-spin", Constant(1.0), seeds=[1])
-    noisy = rollout("pendulum-spin", Constant(1.0), seeds=[1], action_noise=0.5)
-    assert calm.returns != noisy.returns
-
-
-class ConstantLockstep:
-    """Constant controls for every episode of a lockstep rollout."""
+    """Constant controls for every episode of a rollout."""
 
     def __init__(self, value: float) -> None:
         self.value, self.starts = value, []
@@ -43,13 +18,21 @@ class ConstantLockstep:
         return np.full((len(observations), 1), self.value)
 
 
-def test_lockstep_rollout_runs_every_seed_at_once_with_the_same_noise_draws():
-    seeds = [1, 2, 3]
-    one = rollout("pendulum-spin", Constant(0.5), seeds, action_noise=0.3)
-    lockstep = ConstantLockstep(0.5)
-    together = rollout("pendulum-spin", lockstep, seeds, action_noise=0.3)
-    assert lockstep.starts == [3]
-    assert together.returns == one.returns and together.seeds == tuple(seeds)
+def test_rollout_runs_every_seed_at_once_and_is_deterministic_per_seed():
+    controller = Constant(0.5)
+    together = rollout("pendulum-spin", controller, seeds=[5, 6])
+    alone = [rollout("pendulum-spin", controller, seeds=[seed]).returns[0] for seed in (5, 6)]
+    assert controller.starts == [2, 1, 1]
+    assert together.returns == tuple(alone) and together.seeds == (5, 6) and together.stderr >= 0.0
+    with pytest.raises(ValueError, match="at least one"):
+        rollout("pendulum-spin", controller, seeds=[])
+
+
+def test_action_noise_changes_the_outcome_and_is_drawn_the_same_every_time():
+    calm = rollout("pendulum-spin", Constant(1.0), seeds=[1, 2])
+    noisy = rollout("pendulum-spin", Constant(1.0), seeds=[1, 2], action_noise=0.5)
+    assert calm.returns != noisy.returns
+    assert noisy.returns == rollout("pendulum-spin", Constant(1.0), seeds=[1, 2], action_noise=0.5).returns
 
 
 def test_normalized_score_is_zero_at_random_and_100_at_expert():
