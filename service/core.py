@@ -15,6 +15,7 @@ import numpy as np
 
 from metacontroller.model.data.format import save
 from metacontroller.model.embodiment import EmbodimentSpec
+from metacontroller.model.embodiment.sandbox import CompileLimits, check_compiles_within
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.policy import AdapterRuntime, step_together
 from metacontroller.service.auth import Authenticator
@@ -89,6 +90,7 @@ class Core:
         self.sessions = SessionTable(settings.max_sessions, settings.session_idle_seconds)
         self.adapters = AdapterCache(settings.adapter_cache_size)
         self.metrics = Metrics(jobs.count_jobs, lambda: len(self.sessions))
+        self.compile_limits = CompileLimits(settings.mjcf_compile_seconds, settings.mjcf_compile_memory_bytes)
         self.demo_limits = DemoLimits(
             max_trajectories=settings.max_trajectories,
             min_steps=settings.min_trajectory_steps,
@@ -104,6 +106,8 @@ class Core:
         size = len(mjcf.encode() if isinstance(mjcf, str) else mjcf)
         if size > self.settings.max_mjcf_bytes:
             raise PayloadTooLargeError(f"MJCF is {size} bytes; the limit is {self.settings.max_mjcf_bytes}")
+        # First in a child process: an MJCF that would exhaust this one's memory or time fails there.
+        check_compiles_within(mjcf, self.compile_limits)
         spec = EmbodimentSpec.from_mjcf(mjcf, name=name, extras_dim=extras_dim)
         record = EmbodimentRecord(new_id("emb"), owner, spec.name, spec.to_dict(), time.time())
         self.registry.add_embodiment(record)

@@ -46,6 +46,10 @@ class Settings(BaseSettings):
 
     max_mjcf_bytes: int = Field(1 << 20, gt=0)
     """Largest MJCF text accepted."""
+    mjcf_compile_seconds: float = Field(10.0, gt=0)
+    """Time an uploaded MJCF may take to compile, in a child process (`model/embodiment/sandbox.py`)."""
+    mjcf_compile_memory_bytes: int = Field(2 << 30, ge=1 << 30)
+    """Memory that child may use."""
     max_upload_bytes: int = Field(32 << 20, gt=0)
     """Largest request body (NPZ or JSON demonstrations included)."""
     max_trajectories: int = Field(64, gt=0)

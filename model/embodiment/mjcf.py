@@ -17,6 +17,11 @@ from metacontroller.model.errors import InvalidMJCFError
 
 MAX_MJCF_BYTES = 1 << 20
 """Largest MJCF text accepted (1 MiB): robots are a few kB; this bounds parse and compile time."""
+MAX_MODEL_BYTES = 64 << 20
+"""Largest compiled model accepted (MjModel's buffer): the suite's robots take ~12 MB, nearly all of it
+dm_control's skybox and floor textures. The server compiles a robot again for every session."""
+MAX_ARENA_BYTES = 256 << 20
+"""Largest simulation arena (`<size memory>`) accepted: the suite's robots ask for at most 14 MB."""
 
 
 def _check_well_formed(xml: str, assets: Mapping[str, bytes]) -> None:
@@ -67,6 +72,12 @@ def compile_mjcf(xml: str | bytes, assets: Mapping[str, bytes] | None = None) ->
         model = mujoco.MjModel.from_xml_string(canonical)
     except ValueError as e:
         raise InvalidMJCFError(f"MuJoCo rejected the MJCF: {str(e).strip()}") from None
+    if model.nbuffer > MAX_MODEL_BYTES:
+        raise InvalidMJCFError(f"MJCF compiles to a model of {model.nbuffer / 2**20:.0f} MiB; the limit is "
+                               f"{MAX_MODEL_BYTES >> 20} MiB (large textures or height fields?)")  # fmt: skip
+    if model.narena > MAX_ARENA_BYTES:
+        raise InvalidMJCFError(f"<size memory> asks for {model.narena / 2**20:.0f} MiB; the limit is "
+                               f"{MAX_ARENA_BYTES >> 20} MiB")  # fmt: skip
     return canonical, model
 
 

@@ -18,6 +18,8 @@ def pendulum(base_url, pendulum_xml) -> str:
 
 PENDULUM = embodiment_spec("pendulum").mjcf
 BALL = "<body><joint type='ball'/><geom size='.1'/></body>"
+HEIGHT_FIELD = ('<mujoco><asset><hfield name="h" nrow="40000" ncol="40000" size="1 1 1 1"/></asset>'
+                '<worldbody><geom type="hfield" hfield="h"/></worldbody></mujoco>')  # fmt: skip
 NAN_AT_7 = np.where(np.arange(30)[None, :, None] == 7, np.nan, 0.0)
 
 
@@ -48,10 +50,13 @@ def expect(response: httpx.Response, status: int, *words: str) -> None:
         ({"mjcf": PENDULUM, "extras_dim": 9}, 422, ["extras_dim"]),
         ({"name": "x"}, 422, ["mjcf"]),
         ({"mjcf": "<mujoco>" + " " * (2 << 20) + "</mujoco>"}, 413, ["limit"]),
+        # 6.4 GB of height field: compiled in the server's process, it would take the server down.
+        ({"mjcf": HEIGHT_FIELD}, 422, ["GiB of memory"]),
     ],
 )
 def test_bad_embodiments(base_url, body, status, words):
     expect(httpx.post(f"{base_url}/v1/embodiments", json=body), status, *words)
+    assert httpx.get(f"{base_url}/healthz").status_code == 200
 
 
 def test_multipart_embodiment_without_file(base_url):

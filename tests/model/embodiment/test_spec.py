@@ -109,9 +109,13 @@ def _robot(
          "actuator 'free' has no ctrlrange"),
         ('<mujoco><worldbody><body><joint type="hinge"/><geom size=".1"/></body></worldbody></mujoco>',
          UnsupportedEmbodimentError, "no actuated"),
+        (_robot(extra='<asset><texture name="t" type="2d" builtin="flat" width="5000" height="5000"/>'
+                      "</asset>"), InvalidMJCFError, "compiles to a model of 72 MiB"),
+        (_robot(extra='<size memory="1G"/>'), InvalidMJCFError, "<size memory> asks for 1024 MiB"),
     ],
     ids=["unclosed", "not-mujoco", "schema", "include", "mesh-file", "doctype", "oversized", "not-utf8",
-         "ball", "free", "site", "spatial-tendon", "no-ctrlrange", "no-actuators"],
+         "ball", "free", "site", "spatial-tendon", "no-ctrlrange", "no-actuators", "huge-model",
+         "huge-arena"],
 )  # fmt: skip
 def test_bad_mjcf_gets_a_typed_error_naming_the_fault(xml, error, message):
     with pytest.raises(error) as raised:
