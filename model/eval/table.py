@@ -119,6 +119,9 @@ class TableConfig:
     standard error over the runs (over the evaluation states when there is one run)."""
     threads: int = 0
     """torch threads (0: torch's default)."""
+    cached_only: bool = False
+    """Build the table from the cells already cached with these settings, leaving the others out (–);
+    trains nothing."""
 
     def __post_init__(self) -> None:
         unknown = [m for m in self.method_ids if m not in METHODS]
@@ -281,6 +284,10 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
     write_atomically(path, lambda tmp: Path(tmp).write_text(text))
 
 
+class _Uncached(Exception):
+    """A cell that `cached_only` leaves out."""
+
+
 def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, seeds: list[int], path: Path,
                settings: dict[str, Any], event: Callable[[dict[str, Any]], None]) -> dict[str, Any]:
     """One cell: its training runs, each reused from `path` when cached with these settings, else trained,
@@ -291,6 +298,8 @@ def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, s
         if seed in runs:
             event({"cached": str(path), "seed": seed})
             continue
+        if config.cached_only:
+            raise _Uncached(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         controller, train = _train(method, task, replace(config, seed=seed), sources, path.parent, event)
         returns = rollout(task, controller, seeds)
@@ -357,7 +366,12 @@ def run_table(config: TableConfig, command: str = "",
                 if on_event is not None:
                     on_event({"method": method, "task": task, **e})
 
-            cells[task] = _task_cell(method, task, config, sources, weights, seeds, event)
+            try:
+                cells[task] = _task_cell(method, task, config, sources, weights, seeds, event)
+            except _Uncached as uncached:
+                event({"left_out": str(uncached)})
+        if not cells:
+            continue
         means = [c["normalized_mean"] for c in cells.values()]
         methods[method] = {"name": METHODS[method], "tasks": cells,
                            "average": {"normalized_mean": float(np.mean(means)), "tasks": len(means)}}
@@ -411,7 +425,7 @@ def markdown(table: dict[str, Any]) -> str:
     missing = [t for t in table["tasks"] if t not in HELD_OUT]
     if missing:
         lines += ["", f"Tasks outside the paper's columns: {', '.join(missing)} (in the JSON only)."]
-    elif run != set(HELD_OUT):
+    elif run != set(HELD_OUT) or any(set(row["tasks"]) != run for row in table["methods"].values()):
         lines += ["", "–: not run; the average is over the tasks run."]
     return "\n".join(lines) + "\n"
 

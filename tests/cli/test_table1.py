@@ -88,6 +88,12 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     assert cell["train_seeds"] == [0, 1] and math.isclose(cell["normalized_mean"], sum(means) / 2)
     assert "2 training run(s) per cell, ± over the runs" in (results / "table1-5shot.md").read_text()
 
+    # From the cache alone: only FS-DT has both seeds' runs; the other two methods are left out, untrained.
+    out = metacontroller(*args, "--train-seeds", "2", "--cached-only", env=env)
+    assert out.returncode == 0 and out.stderr.count('"left_out"') == 2, out.stderr[-3000:]
+    assert '"loss"' not in out.stderr
+    assert list(json.loads((results / "table1-5shot.json").read_text())["methods"]) == ["fsdt"]
+
     # Several state-noise levels: each level's runs are cached on their own, and each seed keeps the level
     # with the best selection score; adding a level trains only that level.
     swept = results / "swept"
