@@ -11,6 +11,7 @@ import os
 import resource
 import subprocess
 import sys
+import threading
 from dataclasses import dataclass
 
 from metacontroller.model.embodiment.mjcf import compile_mjcf
@@ -18,6 +19,8 @@ from metacontroller.model.errors import InvalidMJCFError
 
 _REFUSED = 3
 """The child's exit status when `compile_mjcf` refused the XML (its message on stdout)."""
+_CHILDREN = threading.BoundedSemaphore(2)
+"""Children compiling at once: concurrent uploads wait instead of adding up their memory limits."""
 
 
 @dataclass(frozen=True)
@@ -36,7 +39,8 @@ def check_compiles_within(xml: str | bytes, limits: CompileLimits) -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     command = [sys.executable, "-m", "metacontroller.model.embodiment.sandbox", str(limits.memory_bytes)]
     try:
-        child = subprocess.run(command, input=data, capture_output=True, timeout=limits.seconds, env=env)
+        with _CHILDREN:
+            child = subprocess.run(command, input=data, capture_output=True, timeout=limits.seconds, env=env)
     except subprocess.TimeoutExpired:
         raise InvalidMJCFError(f"MJCF did not compile within {limits.seconds:g} s") from None
     if child.returncode == _REFUSED:
