@@ -16,7 +16,7 @@ import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TextIO
 
 import numpy as np
 import torch
@@ -342,6 +342,18 @@ def _out_of_time(deadline: float, world: int, device: torch.device) -> bool:
     return bool(late.item())
 
 
+def _log_interval(metrics: TextIO | None, step: int, losses: list[float], lr: float, episodes: int,
+                  seconds: float) -> None:
+    """A metrics.csv row and a log line for the steps since the last one (rank 0 passes its file, the
+    other ranks None)."""
+    if metrics is None:
+        return
+    loss, rate = float(np.mean(losses)), episodes / seconds
+    csv.writer(metrics).writerow([step, f"{loss:.5f}", f"{lr:.3e}", f"{rate:.2f}", f"{seconds:.1f}"])
+    metrics.flush()
+    log.info("step %d loss %.4f lr %.2e %.1f episodes/s", step, loss, lr, rate)
+
+
 def _save_checkpoint(path: Path, model, optimizer, step: int) -> None:
     state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step}
     write_atomically(path, lambda tmp: torch.save(state, tmp))
@@ -382,9 +394,8 @@ def train(config: TrainConfig) -> Backbone:
     # A resumed run continues with fresh (but reproducible) episodes: the seed mixes in step and rank.
     rng = np.random.default_rng([config.seed, step, rank])
     metrics = (run_dir / "metrics.csv").open("a", newline="") if rank == 0 else None
-    writer = csv.writer(metrics) if metrics else None
-    if writer and metrics and metrics.tell() == 0:
-        writer.writerow(["step", "loss", "lr", "episodes_per_s", "seconds"])
+    if metrics is not None and metrics.tell() == 0:
+        csv.writer(metrics).writerow(["step", "loss", "lr", "episodes_per_s", "seconds"])
     started, losses, episodes = time.perf_counter(), [], 0
     deadline = time.monotonic() + config.max_minutes * 60 if config.max_minutes else float("inf")
     model.train()
@@ -404,19 +415,13 @@ def train(config: TrainConfig) -> Backbone:
         step += 1
         losses.append(loss.item())
         episodes += config.batch_size * world
-        log_now = step % config.log_every == 0 or step == config.steps
-        if metrics is not None and writer is not None and log_now:
-            seconds = time.perf_counter() - started
-            writer.writerow(
-                [step, f"{np.mean(losses):.5f}", f"{lr:.3e}", f"{episodes / seconds:.2f}", f"{seconds:.1f}"]
-            )
-            metrics.flush()
-            log.info(
-                "step %d loss %.4f lr %.2e %.1f episodes/s", step, np.mean(losses), lr, episodes / seconds
-            )
+        if step % config.log_every == 0 or step == config.steps:
+            _log_interval(metrics, step, losses, lr, episodes, time.perf_counter() - started)
             losses, episodes, started = [], 0, time.perf_counter()
         if rank == 0 and step % config.checkpoint_every == 0:
             _save_checkpoint(checkpoint, model, optimizer, step)
+    if losses:  # stopped by max_minutes between two log steps: the last steps get their row too
+        _log_interval(metrics, step, losses, lr, episodes, time.perf_counter() - started)
     if rank == 0:
         _save_checkpoint(checkpoint, model, optimizer, step)
     if metrics:

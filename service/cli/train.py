@@ -27,6 +27,6 @@ def run(args: TrainConfig) -> int:
     if int(os.environ.get("RANK", "0")) == 0:
         try:
             print(f"loss curve: {plot_loss(args.run_dir / 'metrics.csv', args.run_dir / 'loss.png')}")
-        except ImportError as e:  # the plot extra is optional (e.g. on a bare GPU image)
+        except (ImportError, ValueError) as e:  # no plot extra (a bare GPU image), or no step logged yet
             print(f"no loss curve: {e}")
     return 0
