@@ -113,12 +113,11 @@ def model_for_new_slot(backbone: MetaController, embodiment: int | None = None, 
     return model
 
 
-def freeze_shared(model: MetaController) -> list[nn.Parameter]:
-    """Fine-tuning mode: only adaptive parameters keep requires_grad. Returns them (for the optimizer)."""
+def freeze_shared(model: MetaController, embodiment: bool = True) -> list[nn.Parameter]:
+    """Fine-tuning mode: only adaptive parameters keep requires_grad (the task slot's alone with
+    ``embodiment=False``: a seen robot keeps its meta-trained one). Returns them (for the optimizer)."""
     kinds = adaptive_parameters(model)
-    trainable = []
+    trained = {name for name, kind in kinds.items() if embodiment or kind == TASK}
     for name, p in model.named_parameters():
-        p.requires_grad_(name in kinds)
-        if name in kinds:
-            trainable.append(p)
-    return trainable
+        p.requires_grad_(name in trained)
+    return [p for name, p in model.named_parameters() if name in trained]

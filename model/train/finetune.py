@@ -3,7 +3,9 @@
 Everything shared is frozen. The new slots start as copies of a seen (embodiment, task) pair, found
 automatically: among the seen robots with the closest token layout (same token kinds; else the longest
 common kind prefix, with p_s^E interpolated to the new token count), the task whose slots best predict the
-demos' actions. Support and query windows come from disjoint demonstrations.
+demos' actions. A new task of a seen robot (the same compiled MJCF) keeps that robot's meta-trained
+embodiment slot and normalizer, and trains the task slot alone. Support and query windows come from
+disjoint demonstrations.
 
 A step is one row: `batch_size` query windows all matched against one shared set of support windows, the
 row exactly as wide as the robot's tokens. The same query windows in 8 rows of 4 support + 4 query windows
@@ -27,7 +29,7 @@ from metacontroller.model.data.episodes import (
     sample_episodes,
     tokenize,
 )
-from metacontroller.model.embodiment import EmbodimentSpec
+from metacontroller.model.embodiment import EmbodimentSpec, Normalizer
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.nn.adapters import extract_adapter, freeze_shared, model_for_new_slot
 from metacontroller.model.nn.batch import EpisodeBatch
@@ -112,6 +114,11 @@ def closest_seen_embodiments(backbone: Backbone, spec: EmbodimentSpec) -> list[s
     return best
 
 
+def seen_embodiment(backbone: Backbone, spec: EmbodimentSpec) -> str | None:
+    """The seen robot that `spec` is (the same `EmbodimentSpec.id`, i.e. the same compiled MJCF), if any."""
+    return next((name for name, seen in backbone.embodiments.items() if seen.id == spec.id), None)
+
+
 @torch.no_grad()
 def _demo_loss(model: MetaController, batches: Sequence[EpisodeBatch]) -> float:
     device = next(model.parameters()).device
@@ -125,13 +132,14 @@ def starting_model(
     """The one-slot model fine-tuning starts from, the "embodiment/task" whose slots it copies, and the
     loss on `batches` (windows of the demos) of every candidate.
 
-    Candidates are the tasks of the seen robots with the closest token layout; the one whose slots best
-    predict the demos' actions wins. So a new task of a seen robot (walker walk-backwards) starts from its
-    most similar seen task, and a new robot from the task of a similar robot that fits it best. With no
-    similar robot, the slots start fresh."""
+    Candidates are the tasks of the seen robot `spec` is, else of the seen robots with the closest token
+    layout; the one whose slots best predict the demos' actions wins. So a new task of a seen robot (walker
+    walk-backwards) starts from its most similar seen task, and a new robot from the task of a similar robot
+    that fits it best. With no similar robot, the slots start fresh."""
     best: tuple[float, MetaController | None, str | None] = (float("inf"), None, None)
     losses: dict[str, float] = {}
-    for name in closest_seen_embodiments(backbone, spec):
+    itself = seen_embodiment(backbone, spec)
+    for name in [itself] if itself else closest_seen_embodiments(backbone, spec):
         seen = backbone.embodiments[name]
         for task in [task for task in backbone.tasks if task.split("-")[0] == name] or [None]:
             model = model_for_new_slot(
@@ -163,7 +171,12 @@ def finetune(
             f"lora_rank {config.lora_rank} differs from the backbone's rank {backbone.config.lora_rank}"
         )
     started = time.perf_counter()
-    data = tokenize(spec, demos)
+    # A seen robot keeps what meta-training learned of it, its tokens' normalizer and its embodiment slot:
+    # on walker walk-backwards that took every one of three runs above every run that refitted and retrained
+    # them (results/README.md, thirty-first session).
+    seen = seen_embodiment(backbone, spec)
+    normalizer = backbone.embodiments[seen].normalizer if seen else None
+    data = tokenize(spec, demos, Normalizer.from_dict(normalizer) if normalizer else None)
     shape = EpisodeShape(support=config.support_windows, query=config.batch_size,
                          history=backbone.config.history, pack_tokens=spec.num_tokens)  # fmt: skip
 
@@ -173,7 +186,7 @@ def finetune(
     torch.manual_seed(config.seed)  # fresh slots are drawn from torch's global generator
     probe = np.random.default_rng(config.seed + 1)  # fixed windows: every candidate sees the same ones
     model, source, candidate_losses = starting_model(backbone, spec, [sample(probe) for _ in range(2)])
-    trainable = freeze_shared(model)
+    trainable = freeze_shared(model, embodiment=seen is None)
 
     def snapshot() -> Adapter:
         metadata = {
@@ -184,6 +197,7 @@ def finetune(
             "num_tokens": spec.num_tokens,
             "normalizer": data.normalizer,
             "initialized_from": source,
+            "seen_embodiment": seen,
             "metrics": {"demonstrations": len(demos), "initial_losses": candidate_losses},
         }
         return Adapter(tensors=extract_adapter(model, 0, 0), metadata=metadata)

@@ -33,6 +33,9 @@ class SeenEmbodiment:
     kinds: tuple[int, ...]
     """Token kind ids, in token order: a new robot with the same layout starts from this slot."""
     normalizer: dict[str, Any] | None = None
+    """`Normalizer.to_dict()` of the robot's tokens in meta-training (fine-tuning it again keeps it)."""
+    id: str | None = None
+    """The robot's `EmbodimentSpec.id` (a hash of its compiled MJCF): a robot with this id is this one."""
 
 
 @dataclass
@@ -65,7 +68,8 @@ class Backbone:
         state = {k: v.float() for k, v in load_file(weights, device=device).items()}
         model.load_state_dict(state)
         embodiments = {
-            name: SeenEmbodiment(slot=e["slot"], kinds=tuple(e["kinds"]), normalizer=e.get("normalizer"))
+            name: SeenEmbodiment(slot=e["slot"], kinds=tuple(e["kinds"]), normalizer=e.get("normalizer"),
+                                 id=e.get("id"))
             for name, e in meta.get("embodiments", {}).items()
         }
         return cls(
@@ -86,7 +90,7 @@ class Backbone:
         meta = {
             "model": self.config.to_dict(),
             "embodiments": {
-                name: {"slot": e.slot, "kinds": list(e.kinds), "normalizer": e.normalizer}
+                name: {"slot": e.slot, "kinds": list(e.kinds), "normalizer": e.normalizer, "id": e.id}
                 for name, e in self.embodiments.items()
             },
             "tasks": self.tasks,

@@ -6,6 +6,7 @@ import pytest
 import torch
 from support.demos import rollout_demos
 
+from metacontroller.model.data.episodes import tokenize
 from metacontroller.model.errors import AdapterMismatchError, InvalidDataError, InvalidInputError
 from metacontroller.model.nn.adapters import adaptive_parameters
 from metacontroller.model.nn.config import ModelConfig
@@ -98,6 +99,28 @@ def test_new_task_starts_from_the_seen_task_that_best_predicts_the_demos(tiny_ba
     assert adapter.metadata["initialized_from"] == "same/same-b"
 
 
+def test_a_seen_robot_keeps_its_embodiment_slot_and_normalizer(tiny_backbone):
+    env, demos = rollout_demos("reacher_four-hard", count=2, steps=20)
+    kinds = tuple(int(k) for k in env.spec.kind_ids)
+    fitted = tokenize(env.spec, demos).normalizer
+    normalizer = {**fitted, "scale": (2.0 * np.array(fitted["scale"])).tolist()}
+    # "lookalike" has the same layout and its task's slots come first; "same" is this robot.
+    backbone = Backbone(tiny_backbone.model, tiny_backbone.config, tiny_backbone.hash,
+                        embodiments={"lookalike": SeenEmbodiment(0, kinds),
+                                     "same": SeenEmbodiment(1, kinds, normalizer, id=env.spec.id)},
+                        tasks={"lookalike-a": 0, "same-b": 1})  # fmt: skip
+    adapter = finetune(backbone, env.spec, demos, env.name, FinetuneConfig(steps=3, batch_size=2))
+    assert adapter.metadata["seen_embodiment"] == "same" and adapter.metadata["normalizer"] == normalizer
+    assert adapter.metadata["initialized_from"] == "same/same-b"
+    assert set(adapter.metadata["metrics"]["initial_losses"]) == {"same/same-b"}
+    # Both slots started from slot 1; only the task's moved.
+    params = dict(backbone.model.named_parameters())
+    moved: dict[str, list[bool]] = {"embodiment": [], "task": []}
+    for name, kind in adaptive_parameters(backbone.model).items():
+        moved[kind].append(not torch.equal(adapter.tensors[f"{kind}.{name}"], params[name].detach()[1]))
+    assert not any(moved["embodiment"]) and any(moved["task"])
+
+
 def test_cancel_and_bad_inputs(tiny_backbone):
     env, demos = rollout_demos("pendulum-swingup", count=1, steps=20)
     with pytest.raises(TrainingCancelled, match="cancelled at step 0"):
@@ -115,7 +138,7 @@ def test_cancel_and_bad_inputs(tiny_backbone):
 
 
 def test_backbone_save_load_round_trip(tiny_backbone, tmp_path):
-    tiny_backbone.embodiments = {"pendulum": SeenEmbodiment(0, (1,))}
+    tiny_backbone.embodiments = {"pendulum": SeenEmbodiment(0, (1,), {"scale": [[1.0, 1.0, 2.0]]}, "emb-1")}
     digest = tiny_backbone.save(tmp_path / "bb")
     loaded = Backbone.load(tmp_path / "bb")
     assert loaded.hash == digest and loaded.embodiments == tiny_backbone.embodiments

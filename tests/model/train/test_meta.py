@@ -10,6 +10,7 @@ from support.demos import write_dataset
 
 from metacontroller.model.data.episodes import EpisodeShape
 from metacontroller.model.errors import InvalidInputError
+from metacontroller.model.suite import embodiment_spec
 from metacontroller.model.train.meta import MetaDataset, TrainConfig, learning_rate, train
 from metacontroller.model.weights import Backbone
 
@@ -57,6 +58,9 @@ def test_train_exports_a_loadable_backbone_and_resumes(tmp_path, datasets):
     }
     loaded = Backbone.load(tmp_path / "export")
     assert loaded.hash == backbone.hash and loaded.info["dataset_hash"].startswith("sha256-")
+    assert {name: e.id for name, e in loaded.embodiments.items()} == {
+        name: embodiment_spec(name).id for name in ("pendulum", "cartpole", "reacher")
+    }
     assert loaded.info["train_config"]["negate_actions"] == "0.5"
     assert loaded.info["train_config"]["state_noise"] == "0.05"
     rows = list(csv.DictReader((tmp_path / "run" / "metrics.csv").open()))
@@ -89,6 +93,7 @@ def test_token_file_round_trip_trains_without_the_datasets(tmp_path, datasets):
     data.save(tmp_path / "tokens.npz")
     again = MetaDataset.from_file(tmp_path / "tokens.npz")
     assert again.task_names == data.task_names and again.normalizers == data.normalizers
+    assert again.embodiment_ids == data.embodiment_ids
     for a, b in zip(again.tasks, data.tasks, strict=True):
         assert len(a.states) == len(b.states) and np.allclose(a.states[0], b.states[0], atol=1e-2)
         assert (a.kind_ids == b.kind_ids).all() and a.stages == b.stages
