@@ -127,19 +127,18 @@ def _demo_loss(model: MetaController, batches: Sequence[EpisodeBatch]) -> float:
 
 
 def starting_model(
-    backbone: Backbone, spec: EmbodimentSpec, batches: Sequence[EpisodeBatch]
+    backbone: Backbone, spec: EmbodimentSpec, batches: Sequence[EpisodeBatch], robots: Sequence[str]
 ) -> tuple[MetaController, str | None, dict[str, float]]:
     """The one-slot model fine-tuning starts from, the "embodiment/task" whose slots it copies, and the
     loss on `batches` (windows of the demos) of every candidate.
 
-    Candidates are the tasks of the seen robot `spec` is, else of the seen robots with the closest token
-    layout; the one whose slots best predict the demos' actions wins. So a new task of a seen robot (walker
-    walk-backwards) starts from its most similar seen task, and a new robot from the task of a similar robot
-    that fits it best. With no similar robot, the slots start fresh."""
+    Candidates are the tasks of the seen `robots` (the robot `spec` is, if seen, else those with the
+    closest token layout); the one whose slots best predict the demos' actions wins. So a new task of a seen
+    robot (walker walk-backwards) starts from its most similar seen task, and a new robot from the task of a
+    similar robot that fits it best. With no similar robot, the slots start fresh."""
     best: tuple[float, MetaController | None, str | None] = (float("inf"), None, None)
     losses: dict[str, float] = {}
-    itself = seen_embodiment(backbone, spec)
-    for name in [itself] if itself else closest_seen_embodiments(backbone, spec):
+    for name in robots:
         seen = backbone.embodiments[name]
         for task in [task for task in backbone.tasks if task.split("-")[0] == name] or [None]:
             model = model_for_new_slot(
@@ -185,7 +184,9 @@ def finetune(
 
     torch.manual_seed(config.seed)  # fresh slots are drawn from torch's global generator
     probe = np.random.default_rng(config.seed + 1)  # fixed windows: every candidate sees the same ones
-    model, source, candidate_losses = starting_model(backbone, spec, [sample(probe) for _ in range(2)])
+    robots = [seen] if seen else closest_seen_embodiments(backbone, spec)
+    batches = [sample(probe) for _ in range(2)]
+    model, source, candidate_losses = starting_model(backbone, spec, batches, robots)
     trainable = freeze_shared(model, embodiment=seen is None)
 
     def snapshot() -> Adapter:
