@@ -6,6 +6,7 @@
 #   here:       metacontroller train --write-tokens runs/gpu/tokens.npz
 #   on the GPU: bash model/train/gpu_meta.sh runs/gpu/tokens.npz MINUTES [field=value ...]
 #               (through the device tool, from the repo root, with carry ["runs/gpu"])
+#               The tree plus runs/gpu must stay under the tool's 64 MiB: today they do not (README).
 #
 # field=value pairs override TrainConfig fields of ours (e.g. steps=20000 hidden=128 blocks=3 batch_size=64);
 # batch_size, learning_rate, warmup, bf16 and device apply to MetaMorph too. Choose steps so that ours ends
