@@ -1,4 +1,4 @@
-"""State -> joint-level tokens, by forward kinematics on the embodiment's own model.
+"""State -> joint-level tokens, by forward kinematics on the embodiment's own joint tree (NumPy alone).
 
 hinge token: [sin(theta), cos(theta), omega] where theta is the world-frame angle of the joint's child link
 about the canonical joint axis (measured from the reference pose qpos0) and omega that link's world angular
@@ -7,55 +7,35 @@ slide token: [position, velocity, 0] along the canonical axis; position is 0 for
 global token: the task's extras vector, zero-padded to TOKEN_FEATURES.
 """
 
-import mujoco
 import numpy as np
 
+from metacontroller.model.embodiment.kinematics import quat_conj, quat_mul
 from metacontroller.model.embodiment.spec import TOKEN_FEATURES, EmbodimentSpec
 from metacontroller.model.errors import InvalidInputError
 
 
-def _quat_conj(q: np.ndarray) -> np.ndarray:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    w2, x2, y2, z2 = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ],
-        axis=-1,
-    )
-
-
 class StateTokenizer:
-    """Turns (qpos, qvel, extras) of one embodiment into a (T, J, 3) feature array. Not thread-safe: it owns
-    one MjData; make one per thread."""
+    """Turns (qpos, qvel, extras) of one embodiment into a (T, J, 3) feature array."""
 
     def __init__(self, spec: EmbodimentSpec) -> None:
         self.spec = spec
-        self.model = spec.build_model()
-        self.data = mujoco.MjData(self.model)
-        mujoco.mj_kinematics(self.model, self.data)
         joints = [t for t in spec.tokens if t.kind != "global"]
-        self._hinge = np.array([i for i, t in enumerate(spec.tokens) if t.kind == "hinge"], dtype=np.int64)
-        self._slide = np.array([i for i, t in enumerate(spec.tokens) if t.kind == "slide"], dtype=np.int64)
+        self._num_joints = len(joints)
+        self._qpos = np.array([t.qpos_adr for t in joints], dtype=np.int64)
+        self._qvel = np.array([t.qvel_adr for t in joints], dtype=np.int64)
+        self._reference = np.array(spec.kinematics.reference).reshape(-1)
+        self._hinge = np.array([i for i, t in enumerate(joints) if t.kind == "hinge"], dtype=np.int64)
+        self._slide = np.array([i for i, t in enumerate(joints) if t.kind == "slide"], dtype=np.int64)
         self._global = spec.tokens[-1].kind == "global"
-        body_id = {self.model.body(b).name: b for b in range(self.model.nbody)}
-        self._hinge_body = np.array([body_id[spec.tokens[i].body] for i in self._hinge], dtype=np.int64)
-        self._hinge_axis = np.array([spec.tokens[i].axis for i in self._hinge]).reshape(-1, 3)
-        self._hinge_quat0 = np.array(self.data.xquat[self._hinge_body]).reshape(-1, 4)
-        slides = [spec.tokens[i] for i in self._slide]
-        self._slide_qpos = np.array([t.qpos_adr for t in slides], dtype=np.int64)
-        self._slide_qvel = np.array([t.qvel_adr for t in slides], dtype=np.int64)
+        # A link's frame is the one after the last joint of its body.
+        last = {t.body: i for i, t in enumerate(joints)}
+        self._hinge_link = np.array([last[joints[i].body] for i in self._hinge], dtype=np.int64)
+        self._hinge_axis = np.array([joints[i].axis for i in self._hinge]).reshape(-1, 3)
+        zeros = np.zeros((1, self._num_joints))
+        self._hinge_quat0 = spec.kinematics.forward(zeros, zeros)[0][0, self._hinge_link]
+        slides = [joints[i] for i in self._slide]
         self._slide_sign = np.array([t.sign for t in slides])
         self._slide_keep = np.array([0.0 if t.translation_invariant else 1.0 for t in slides])
-        self._slide_qpos0 = np.array(self.model.qpos0[self._slide_qpos])
-        self._num_joints = len(joints)
 
     def _check(self, name: str, array: np.ndarray, width: int) -> np.ndarray:
         array = np.asarray(array, dtype=np.float64)
@@ -78,26 +58,18 @@ class StateTokenizer:
             raise InvalidInputError(f"qpos has {steps} steps but qvel has {qvel.shape[0]}")
         out = np.zeros((steps, spec.num_tokens, TOKEN_FEATURES))
 
-        quats = np.empty((steps, len(self._hinge), 4))
-        omegas = np.empty((steps, len(self._hinge), 3))
-        for t in range(steps):
-            self.data.qpos[:] = qpos[t]
-            self.data.qvel[:] = qvel[t]
-            mujoco.mj_kinematics(self.model, self.data)
-            mujoco.mj_comPos(self.model, self.data)
-            mujoco.mj_comVel(self.model, self.data)
-            quats[t] = self.data.xquat[self._hinge_body]
-            omegas[t] = self.data.cvel[self._hinge_body, :3]
+        moved = qpos[:, self._qpos] - self._reference
+        quats, omegas = spec.kinematics.forward(moved, qvel[:, self._qvel])
+        quats, omegas = quats[:, self._hinge_link], omegas[:, self._hinge_link]
         # Twist of the link's rotation (relative to qpos0) about the joint axis: exact for planar chains.
-        rel = _quat_mul(quats, _quat_conj(self._hinge_quat0))
+        rel = quat_mul(quats, quat_conj(self._hinge_quat0))
         theta = 2.0 * np.arctan2(np.einsum("tjk,jk->tj", rel[..., 1:], self._hinge_axis), rel[..., 0])
         out[:, self._hinge, 0] = np.sin(theta)
         out[:, self._hinge, 1] = np.cos(theta)
         out[:, self._hinge, 2] = np.einsum("tjk,jk->tj", omegas, self._hinge_axis)
 
-        position = (qpos[:, self._slide_qpos] - self._slide_qpos0) * self._slide_sign * self._slide_keep
-        out[:, self._slide, 0] = position
-        out[:, self._slide, 1] = qvel[:, self._slide_qvel] * self._slide_sign
+        out[:, self._slide, 0] = moved[:, self._slide] * self._slide_sign * self._slide_keep
+        out[:, self._slide, 1] = qvel[:, self._qvel[self._slide]] * self._slide_sign
 
         if self._global:
             if extras is None:

@@ -47,3 +47,25 @@ def coupled_tendon_robot() -> str:
         f"<mujoco><worldbody>{joints}</worldbody><tendon>{tendons}</tendon>"
         f"<actuator>{motors}</actuator></mujoco>"
     )
+
+
+def spatial_arm() -> str:
+    """A 3-D arm no suite robot resembles: tilted bodies, a body without joints between two hinges, two hinges
+    and a slide on one body, a hinge with a reference angle, and a second branch."""
+    return """<mujoco model="spatial_arm"><worldbody>
+  <body name="base" pos="0 0 .5" euler="10 20 30">
+    <joint name="yaw" type="hinge" axis="0 0 1"/><joint name="lift" type="slide" axis="0 0 1" range="-.1 .1"/>
+    <joint name="pitch" type="hinge" axis="0 1 0" ref="15"/><geom size=".05"/>
+    <body name="bracket" pos=".1 0 0" quat=".9 .1 .3 .2"><geom size=".03"/>
+      <body name="forearm" pos=".1 0 0" euler="0 45 0">
+        <joint name="roll" type="hinge" axis="1 1 0"/><geom type="capsule" fromto="0 0 0 .2 0 0" size=".02"/>
+        <body name="hand" pos=".2 0 0">
+          <joint name="wrist" type="hinge" axis="0 0 1"/><geom size=".02"/>
+        </body>
+      </body>
+    </body>
+    <body name="tail" pos="-.1 0 0" euler="90 0 0">
+      <joint name="wag" type="hinge" axis="0 1 0"/><geom size=".02"/>
+    </body>
+  </body></worldbody>
+  <actuator><motor joint="yaw" ctrlrange="-1 1"/><motor joint="roll" ctrlrange="-1 1"/></actuator></mujoco>"""
