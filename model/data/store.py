@@ -11,8 +11,8 @@ from pathlib import Path
 
 from metacontroller.model.data.format import Trajectory, TrajectoryMeta, load, read_meta
 from metacontroller.model.data.validate import validate
+from metacontroller.model.embodiment.spec import EmbodimentSpec
 from metacontroller.model.errors import InvalidDataError
-from metacontroller.model.suite import TASKS, embodiment_spec
 
 DATASETS_ENV = "METACONTROLLER_DATASETS"
 SUFFIX = ".npz"
@@ -27,13 +27,23 @@ def trajectory_path(root: Path, task: str, index: int) -> Path:
     return root / task / f"{index:05d}{SUFFIX}"
 
 
-class TaskDataset:
-    """The trajectories of one task, read lazily; `check=True` validates each on reading."""
+def _suite_spec(task: str) -> EmbodimentSpec:
+    from metacontroller.model.suite import TASKS, embodiment_spec  # dm_control: without it, pass a spec
 
-    def __init__(self, task: str, root: Path | None = None, check: bool = True) -> None:
-        if task not in TASKS:
-            raise KeyError(f"unknown task {task!r}")
+    if task not in TASKS:
+        raise KeyError(f"unknown task {task!r}")
+    return embodiment_spec(TASKS[task].embodiment)
+
+
+class TaskDataset:
+    """The trajectories of one task, read lazily; `check=True` validates each on reading against `spec`
+    (default: the suite's robot of the task)."""
+
+    def __init__(
+        self, task: str, root: Path | None = None, check: bool = True, spec: EmbodimentSpec | None = None
+    ) -> None:
         self.task = task
+        self.spec = spec or _suite_spec(task)
         self.folder = (root or datasets_root()) / task
         self.check = check
 
@@ -61,7 +71,7 @@ class TaskDataset:
             raise KeyError(f"{self.task} has no trajectory {index} ({path})")
         trajectory = load(path)
         if self.check:
-            validate(trajectory, embodiment_spec(TASKS[self.task].embodiment), self.task, source=str(path))
+            validate(trajectory, self.spec, self.task, source=str(path))
         if trajectory.meta.index != index:
             found = trajectory.meta.index
             raise InvalidDataError(f"{path}: metadata index {found} does not match the file name")

@@ -1,7 +1,7 @@
 """Meta-training of the MetaMorph baseline: behaviour cloning on every training task, task identity NOT
 given (the policy must infer the task from the state), through the same episodic sampler and budget as our
-backbone (`TrainConfig`'s steps, batch, windows and schedule). Like ours, it trains from the datasets or
-from a token file (`metacontroller train --write-tokens`), so it also runs on a machine without MuJoCo.
+backbone (`TrainConfig`'s steps, batch, windows and schedule). Like ours, it reads the datasets through the
+suite or through a catalog file (`metacontroller train --write-catalog`), so it also runs without MuJoCo.
 """
 
 import json
@@ -89,8 +89,9 @@ class MetaMorphTrainConfig:
     """Training tasks (default: as ours, `MetaDataset.load`)."""
     datasets: Path | None = None
     """Dataset root (default: the repository's datasets/)."""
-    tokens: Path | None = None
-    """Train from this token file (`metacontroller train --write-tokens`) instead of the datasets."""
+    catalog: Path | None = None
+    """Read the tasks and robots from this catalog file (`metacontroller train --write-catalog`) instead of
+    the suite: then training needs no MuJoCo."""
     max_minutes: float = 0.0
     """Stop after this many minutes of training (checkpointed, model written); 0: no limit."""
     init: Path | None = None
@@ -110,7 +111,7 @@ def meta_train(config: MetaMorphTrainConfig,
     """Behaviour-clone MetaMorph on every training task, without task identity; save RUN_DIR/model."""
     if config.threads:
         torch.set_num_threads(config.threads)
-    data = MetaDataset.open(config.tokens, config.tasks, config.datasets)
+    data = MetaDataset.load(config.tasks, config.datasets, config.catalog)
     torch.manual_seed(config.seed)
     model = MetaMorph(MetaMorphConfig(hidden=config.hidden, heads=config.heads, blocks=config.blocks,
                                       dropout=config.dropout))

@@ -12,15 +12,17 @@ Args = TrainConfig
 
 
 def run(args: TrainConfig) -> int:
-    from metacontroller.model.train.meta import MetaDataset, train
+    from metacontroller.model.data.catalog import Catalog
+    from metacontroller.model.train.meta import train
     from metacontroller.model.train.plots import plot_loss
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
-    if args.write_tokens:
-        data = MetaDataset.load(args.tasks, args.datasets)
-        args.write_tokens.parent.mkdir(parents=True, exist_ok=True)
-        data.save(args.write_tokens)
-        print(f"{args.write_tokens}: {len(data.tasks)} tasks, {args.write_tokens.stat().st_size} bytes")
+    if args.write_catalog:
+        catalog = Catalog.from_suite()
+        args.write_catalog.parent.mkdir(parents=True, exist_ok=True)
+        catalog.save(args.write_catalog)
+        print(f"{args.write_catalog}: {len(catalog.tasks)} tasks of {len(catalog.embodiments)} robots, "
+              f"{args.write_catalog.stat().st_size} bytes")
         return 0
     backbone = train(args)
     print(f"backbone {backbone.hash}: {len(backbone.tasks)} tasks, {len(backbone.embodiments)} embodiments")

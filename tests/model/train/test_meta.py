@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from support.demos import write_dataset
 
+from metacontroller.model.data.catalog import Catalog
 from metacontroller.model.data.episodes import EpisodeShape
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.suite import embodiment_spec
@@ -88,17 +89,15 @@ def test_torchrun_two_gloo_processes(tmp_path, datasets):
     assert Backbone.load(tmp_path / "ddp" / "backbone").info["steps"] == 2
 
 
-def test_token_file_round_trip_trains_without_the_datasets(tmp_path, datasets):
+def test_a_catalog_file_reads_the_datasets_as_the_suite_does(tmp_path, datasets):
+    Catalog.from_suite().save(tmp_path / "catalog.json.gz")
     data = MetaDataset.load(TASKS, datasets)
-    data.save(tmp_path / "tokens.npz")
-    again = MetaDataset.from_file(tmp_path / "tokens.npz")
+    again = MetaDataset.load(TASKS, datasets, tmp_path / "catalog.json.gz")
     assert again.task_names == data.task_names and again.normalizers == data.normalizers
-    assert again.embodiment_ids == data.embodiment_ids
+    assert again.embodiment_ids == data.embodiment_ids and again.digest == data.digest
     for a, b in zip(again.tasks, data.tasks, strict=True):
-        assert len(a.states) == len(b.states) and np.allclose(a.states[0], b.states[0], atol=1e-2)
+        assert all(np.array_equal(x, y) for x, y in zip(a.states, b.states, strict=True))
         assert (a.kind_ids == b.kind_ids).all() and a.stages == b.stages
-    backbone = train(tiny(tmp_path, datasets=tmp_path / "missing", tokens=tmp_path / "tokens.npz", steps=2))
-    assert set(backbone.embodiments) == {"pendulum", "cartpole", "reacher"}
 
 
 def test_default_tasks_leave_out_planner_demos_that_cannot_be_imitated(tmp_path):
@@ -212,20 +211,21 @@ def test_a_seen_task_runs_closed_loop_on_its_meta_trained_slots(tmp_path, datase
         seen_task_adapter(backbone, task, root=tmp_path / "empty")
 
 
-def test_both_meta_trainings_run_from_a_token_file_without_mujoco(tmp_path, datasets):
-    """The lent-GPU path (model/train/gpu_meta.sh): no MuJoCo or dm_control there, only the token file."""
-    MetaDataset.load(TASKS, datasets).save(tmp_path / "tokens.npz")
+def test_both_meta_trainings_run_from_a_catalog_file_without_mujoco(tmp_path, datasets):
+    """The lent-GPU path (model/train/gpu_meta.sh): no MuJoCo or dm_control there, only a catalog file."""
+    Catalog.from_suite().save(tmp_path / "catalog.json.gz")
     script = f"""
 import sys
 sys.modules["mujoco"] = sys.modules["dm_control"] = None  # any import of them now fails
 from pathlib import Path
 from metacontroller.model.train.meta import TrainConfig, train
 from metacontroller.model.train.metamorph import MetaMorphTrainConfig, meta_train
-tokens, root = Path({str(tmp_path / "tokens.npz")!r}), Path({str(tmp_path)!r})
-ours = train(TrainConfig(run_dir=root / "ours", tokens=tokens, steps=2, batch_size=2, hidden=32, heads=2,
-                         blocks=1, lora_rank=4, warmup=1, threads=1))
-theirs = meta_train(MetaMorphTrainConfig(run_dir=root / "mm", tokens=tokens, steps=1000, max_minutes=1e-9,
-                                         batch_size=2, hidden=32, heads=2, blocks=1, warmup=1, threads=1))
+catalog, root = Path({str(tmp_path / "catalog.json.gz")!r}), Path({str(tmp_path)!r})
+data = dict(catalog=catalog, datasets=Path({str(datasets)!r}), tasks={TASKS!r})
+ours = train(TrainConfig(run_dir=root / "ours", steps=2, batch_size=2, hidden=32, heads=2,
+                         blocks=1, lora_rank=4, warmup=1, threads=1, **data))
+theirs = meta_train(MetaMorphTrainConfig(run_dir=root / "mm", steps=1000, max_minutes=1e-9, batch_size=2,
+                                         hidden=32, heads=2, blocks=1, warmup=1, threads=1, **data))
 print(ours.info["steps"], theirs.info["metrics"]["steps"], sorted(theirs.normalizers))
 """
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
