@@ -10,9 +10,9 @@
 #               runs/gpu must stay under the tool's 64 MiB, which tests/test_repository.py checks)
 #
 # field=value pairs override TrainConfig fields of ours (e.g. steps=20000 hidden=128 blocks=3 batch_size=64);
-# batch_size, learning_rate, warmup, bf16 and device apply to MetaMorph too. Choose steps so that ours ends
-# within MINUTES (its schedule decays to 0 at `steps`; MINUTES only cuts a run short): MetaMorph then trains
-# for as many steps as ours made, in at most 1.5 x MINUTES.
+# batch_size, learning_rate, warmup, bf16, device and loader_workers apply to MetaMorph too. Choose steps so
+# that ours ends within MINUTES (its schedule decays to 0 at `steps`; MINUTES only cuts a run short):
+# MetaMorph then trains for as many steps as ours made, in at most 1.5 x MINUTES.
 #
 # The tool brings back files of at most 16 MiB: with 10 robots and 31 tasks, hidden 128 x 3 blocks is 7.2M
 # parameters = 13.8 MiB in fp16; 128 x 4 or 160 x 3 (18+ MiB) would need the weights sharded. Each method
@@ -47,15 +47,16 @@ def first(*paths: Path) -> Path | None:
 
 
 ours_init = first(Path(catalog).parent / "backbone", Path("model/weights/shipped"))
+# loader_workers: one core samples ~4,000 rows/s, less than the GPU trains on; the machine has 16 cores.
 defaults = dict(catalog=Path(catalog), run_dir=out / "run", device="cuda", bf16=True, half=True,
-                max_minutes=float(minutes), init=ours_init, export=out / "backbone")
+                max_minutes=float(minutes), init=ours_init, export=out / "backbone", loader_workers=8)
 ours = train(TrainConfig(**{**defaults, **overrides}))
 steps = ours.info["steps"]
 shutil.move(str(out / "run" / "metrics.csv"), out / "backbone" / "metrics.csv")
 shutil.rmtree(out / "run")  # the optimizer checkpoint is too large to bring back
 
 shared = {k: v for k, v in {**defaults, **overrides}.items()
-          if k in ("batch_size", "learning_rate", "warmup", "bf16", "device")}
+          if k in ("batch_size", "learning_rate", "warmup", "bf16", "device", "loader_workers")}
 theirs = meta_train(MetaMorphTrainConfig(
     run_dir=out / "mm", catalog=Path(catalog), steps=steps, max_minutes=1.5 * float(minutes),
     init=first(Path(catalog).parent / "metamorph", Path("model/weights/metamorph")), **shared))

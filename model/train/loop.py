@@ -23,6 +23,7 @@ from metacontroller.model.atomic import write_atomically
 from metacontroller.model.errors import InvalidInputError, MetaControllerError
 from metacontroller.model.nn.batch import EpisodeBatch
 from metacontroller.model.train.meta import warmup_poly_decay
+from metacontroller.model.train.stream import batch_stream
 
 log = logging.getLogger(__name__)
 
@@ -72,6 +73,8 @@ class FitConfig:
     / 0.154 and scored -1.7 / 7.9 (3.8 without): off by default (results/README.md)."""
     max_minutes: float = 0.0
     """Stop after this many minutes (a normal end: checkpointed, selected, reported); 0: no limit."""
+    loader_workers: int = 0
+    """Processes that sample batches ahead of the step (`stream.batch_stream`; 0: sample in the loop)."""
     device: str = "cpu"
 
     def __post_init__(self) -> None:
@@ -84,6 +87,8 @@ class FitConfig:
         if not 0.0 <= self.ema < 1.0:
             raise InvalidInputError(f"ema must be in [0, 1), got {self.ema!r}")
         check_anchor(self.anchor)
+        if self.loader_workers < 0:
+            raise InvalidInputError(f"loader_workers must be >= 0, got {self.loader_workers}")
 
     def rate(self, step: int) -> float:
         """Learning rate of (0-based) `step`: the schedule of our meta-training (model/train/meta.py)."""
@@ -161,7 +166,7 @@ def fit(
         start = [v.to(device) for v in state.get("start", start)]
         log.info("resumed %s at step %d", checkpoint, step)
     # A resumed run continues with fresh but reproducible batches: the seed mixes in the step.
-    rng = np.random.default_rng([config.seed, step])
+    batches = batch_stream(sample, [config.seed, step], config.loader_workers)
     # Dropout draws from torch's global generator: seeded here, a run no longer depends on what ran before it
     # in the process (two table cells with identical settings, one after other cells, scored 45.7 and 62.7).
     torch.manual_seed(config.seed * 1_000_003 + step)
@@ -175,7 +180,7 @@ def fit(
         for group in optimizer.param_groups:
             group["lr"] = config.rate(step)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
-            value = loss(sample(rng).to(device))
+            value = loss(next(batches).to(device))
         objective = value
         if start:
             drift = sum(((p - p0) ** 2).sum() for p, p0 in zip(trainable, start, strict=True))
@@ -213,6 +218,7 @@ def fit(
                 on_event({"step": step, "total": config.steps, "selection_score": score})
         if last:
             break
+    batches.close()  # stops the workers, if any
     model.cpu().eval()
     if average is not None and best is None:
         _assign(trainable, average.values)

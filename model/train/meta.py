@@ -36,8 +36,10 @@ from metacontroller.model.data.episodes import (
 from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.embodiment import Normalizer, StateTokenizer
 from metacontroller.model.errors import InvalidInputError
+from metacontroller.model.nn.batch import EpisodeBatch
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
+from metacontroller.model.train.stream import batch_stream
 from metacontroller.model.weights import Backbone, SeenEmbodiment, any_task_name
 
 log = logging.getLogger(__name__)
@@ -103,6 +105,9 @@ class TrainConfig:
     """Write the suite's catalog to this file and stop (carry it to a machine without MuJoCo)."""
     max_minutes: float = 0.0
     """Stop after this many minutes of training (checkpointed and exported); 0: no limit."""
+    loader_workers: int = 0
+    """Processes that sample batches ahead of the training step (0: sample in the loop, as suits the CPU;
+    a GPU's step outpaces one sampling core)."""
     init: Path | None = None
     """Without a checkpoint, start from this backbone's weights (e.g. one brought back from a GPU run)."""
     checkpoint_every: int = 500
@@ -122,6 +127,8 @@ class TrainConfig:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise InvalidInputError(f"{name} is a probability in [0, 1], got {getattr(self, name)!r}")
         check_state_noise(self.state_noise)
+        if self.loader_workers < 0:
+            raise InvalidInputError(f"loader_workers must be >= 0, got {self.loader_workers}")
 
     def model_config(self, n_embodiments: int, n_tasks: int) -> ModelConfig:
         if self.any_task > 0.0:
@@ -343,8 +350,12 @@ def train(config: TrainConfig) -> Backbone:
         log.info("initialized from backbone %s", config.init)
     trained = DistributedDataParallel(model) if world > 1 else model
     shape = EpisodeShape(config.support, config.query, model_config.history, config.pack_tokens)
+    def sample(rng: np.random.Generator) -> EpisodeBatch:
+        batch = data.sample(config.batch_size, shape, rng, config.any_task, config.balance)
+        return perturb_states(negate_actions(batch, config.negate_actions, rng), config.state_noise, rng)
+
     # A resumed run continues with fresh (but reproducible) episodes: the seed mixes in step and rank.
-    rng = np.random.default_rng([config.seed, step, rank])
+    batches = batch_stream(sample, [config.seed, step, rank], config.loader_workers)
     metrics = (run_dir / "metrics.csv").open("a", newline="") if rank == 0 else None
     if metrics is not None and metrics.tell() == 0:
         csv.writer(metrics).writerow(["step", "loss", "lr", "episodes_per_s", "seconds"])
@@ -355,9 +366,7 @@ def train(config: TrainConfig) -> Backbone:
         lr = learning_rate(step, config)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        batch = data.sample(config.batch_size, shape, rng, config.any_task, config.balance)
-        batch = negate_actions(batch, config.negate_actions, rng)
-        batch = perturb_states(batch, config.state_noise, rng).to(device)
+        batch = next(batches).to(device)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
             loss = trained(batch)
         optimizer.zero_grad(set_to_none=True)
@@ -372,6 +381,7 @@ def train(config: TrainConfig) -> Backbone:
             losses, episodes, started = [], 0, time.perf_counter()
         if rank == 0 and step % config.checkpoint_every == 0:
             _save_checkpoint(checkpoint, model, optimizer, step)
+    batches.close()  # stops the workers, if any
     if losses:  # stopped by max_minutes between two log steps: the last steps get their row too
         _log_interval(metrics, step, losses, lr, episodes, time.perf_counter() - started)
     if rank == 0:

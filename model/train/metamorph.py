@@ -104,6 +104,8 @@ class MetaMorphTrainConfig:
     device: str = "cpu"
     threads: int = 0
     """torch intra-op threads (0: torch's default)."""
+    loader_workers: int = TrainConfig.loader_workers
+    """Processes that sample batches ahead of the training step (0: in the loop)."""
 
 
 def meta_train(config: MetaMorphTrainConfig,
@@ -122,7 +124,7 @@ def meta_train(config: MetaMorphTrainConfig,
                            learning_rate=config.learning_rate, warmup=config.warmup, decay=True,
                            grad_clip=config.grad_clip, seed=config.seed, event_every=config.log_every,
                            checkpoint_every=config.checkpoint_every, bf16=config.bf16, device=config.device,
-                           max_minutes=config.max_minutes)  # fmt: skip
+                           max_minutes=config.max_minutes, loader_workers=config.loader_workers)  # fmt: skip
     config.run_dir.mkdir(parents=True, exist_ok=True)
 
     def sample(rng: np.random.Generator) -> EpisodeBatch:

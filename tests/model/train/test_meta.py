@@ -108,6 +108,14 @@ def test_default_tasks_leave_out_planner_demos_that_cannot_be_imitated(tmp_path)
     assert named.task_names == ["cartpole-balance", "pendulum-swingup"]
 
 
+def test_sampling_workers_feed_the_training_step(tmp_path, datasets):
+    backbone = train(tiny(tmp_path, datasets, steps=3, loader_workers=2))
+    with (tmp_path / "run" / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert backbone.info["steps"] == 3 and [r["step"] for r in rows] == ["2", "3"]
+    assert all(np.isfinite(float(r["loss"])) for r in rows)
+
+
 def test_max_minutes_stops_and_checkpoints(tmp_path, datasets):
     backbone = train(tiny(tmp_path, datasets, steps=1000, max_minutes=1e-9))
     assert backbone.info["steps"] == 0 and (tmp_path / "run" / "checkpoint.pt").exists()
