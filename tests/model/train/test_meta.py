@@ -220,16 +220,18 @@ def test_a_seen_task_runs_closed_loop_on_its_meta_trained_slots(tmp_path, datase
 
 
 def test_both_meta_trainings_run_from_a_catalog_file_without_mujoco(tmp_path, datasets):
-    """The lent-GPU path (model/train/gpu_meta.sh): no MuJoCo or dm_control there, only a catalog file."""
+    """The lent-GPU path (model/train/gpu_meta.sh): torch there, but none of MuJoCo, dm_control or the
+    service's packages; a catalog file stands in for the suite."""
     Catalog.from_suite().save(tmp_path / "catalog.json.gz")
     script = f"""
 import sys
-sys.modules["mujoco"] = sys.modules["dm_control"] = None  # any import of them now fails
+for name in ("mujoco", "dm_control", "tyro", "fastapi", "uvicorn", "pydantic", "pydantic_settings"):
+    sys.modules[name] = None  # any import of them now fails
 from pathlib import Path
 from metacontroller.model.train.meta import TrainConfig, train
 from metacontroller.model.train.metamorph import MetaMorphTrainConfig, meta_train
 catalog, root = Path({str(tmp_path / "catalog.json.gz")!r}), Path({str(tmp_path)!r})
-data = dict(catalog=catalog, datasets=Path({str(datasets)!r}), tasks={TASKS!r})
+data = dict(catalog=catalog, datasets=Path({str(datasets)!r}), tasks={TASKS!r}, loader_workers=1)
 ours = train(TrainConfig(run_dir=root / "ours", steps=2, batch_size=2, hidden=32, heads=2,
                          blocks=1, lora_rank=4, warmup=1, threads=1, **data))
 theirs = meta_train(MetaMorphTrainConfig(run_dir=root / "mm", steps=1000, max_minutes=1e-9, batch_size=2,
