@@ -9,10 +9,11 @@
 #               (through the device tool, from the repo root, with carry ["runs/gpu"]; the tree plus
 #               runs/gpu must stay under the tool's 64 MiB, which tests/test_repository.py checks)
 #
-# field=value pairs override TrainConfig fields of ours (e.g. steps=20000 hidden=128 blocks=3 batch_size=64);
-# batch_size, learning_rate, warmup, bf16, device and loader_workers apply to MetaMorph too. Choose steps so
-# that ours ends within MINUTES (its schedule decays to 0 at `steps`; MINUTES only cuts a run short):
-# MetaMorph then trains for as many steps as ours made, in at most 1.5 x MINUTES.
+# field=value pairs override TrainConfig fields of ours (e.g. hidden=128 blocks=3 batch_size=64); batch_size,
+# learning_rate, warmup, bf16, device and loader_workers apply to MetaMorph too. By default ours times its
+# warm-up and fits its schedule to MINUTES, decaying to 0 at the deadline (fit_to_minutes=0 steps=N: N steps);
+# MetaMorph then trains for as many steps as ours made, in at most 1.5 x MINUTES. One device command runs at
+# most 10 minutes, so MINUTES <= 3.5 leaves room for both and for reading the datasets.
 #
 # The tool brings back files of at most 16 MiB: with 10 robots and 31 tasks, hidden 128 x 3 blocks is 7.2M
 # parameters = 13.8 MiB in fp16; 128 x 4 or 160 x 3 (18+ MiB) would need the weights sharded. Each method
@@ -49,7 +50,8 @@ def first(*paths: Path) -> Path | None:
 ours_init = first(Path(catalog).parent / "backbone", Path("model/weights/shipped"))
 # loader_workers: one core samples ~4,000 rows/s, less than the GPU trains on; the machine has 16 cores.
 defaults = dict(catalog=Path(catalog), run_dir=out / "run", device="cuda", bf16=True, half=True,
-                max_minutes=float(minutes), init=ours_init, export=out / "backbone", loader_workers=8)
+                max_minutes=float(minutes), init=ours_init, export=out / "backbone", loader_workers=8,
+                fit_to_minutes=True)
 ours = train(TrainConfig(**{**defaults, **overrides}))
 steps = ours.info["steps"]
 shutil.move(str(out / "run" / "metrics.csv"), out / "backbone" / "metrics.csv")

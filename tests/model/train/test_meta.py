@@ -12,7 +12,7 @@ from metacontroller.model.data.catalog import Catalog
 from metacontroller.model.data.episodes import EpisodeShape
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.suite import embodiment_spec
-from metacontroller.model.train.meta import MetaDataset, TrainConfig, learning_rate, train
+from metacontroller.model.train.meta import CALIBRATION_STEPS, MetaDataset, TrainConfig, learning_rate, train
 from metacontroller.model.weights import Backbone
 
 TASKS = ("pendulum-swingup", "cartpole-balance", "reacher-hard")
@@ -114,6 +114,19 @@ def test_sampling_workers_feed_the_training_step(tmp_path, datasets):
         rows = list(csv.DictReader(f))
     assert backbone.info["steps"] == 3 and [r["step"] for r in rows] == ["2", "3"]
     assert all(np.isfinite(float(r["loss"])) for r in rows)
+
+
+def test_the_schedule_can_be_fitted_to_max_minutes(tmp_path, datasets):
+    backbone = train(tiny(tmp_path, datasets, fit_to_minutes=True, max_minutes=0.1, log_every=1,
+                          checkpoint_every=10**6))  # fmt: skip
+    with (tmp_path / "run" / "metrics.csv").open() as f:
+        rates = [float(row["lr"]) for row in csv.DictReader(f)]
+    # Counted after the calibration steps, the total ends the decay near the deadline (at most a slow step or
+    # two of this busy machine after it: the rate at 90% of the schedule is 0.13 of the peak).
+    assert backbone.info["steps"] == len(rates) > CALIBRATION_STEPS + 1
+    assert max(rates) == pytest.approx(TrainConfig().learning_rate) and rates[-1] < 0.13 * max(rates)
+    with pytest.raises(InvalidInputError, match="fit_to_minutes needs max_minutes > 0"):
+        TrainConfig(fit_to_minutes=True)
 
 
 def test_max_minutes_stops_and_checkpoints(tmp_path, datasets):
