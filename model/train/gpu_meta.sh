@@ -24,7 +24,13 @@ set -euo pipefail
 catalog=$1
 minutes=$2
 shift 2
-python3 -m pip install -q --no-deps --no-build-isolation -e . >/dev/null
+# pyproject.toml maps metacontroller.model and .service onto model/ and service/: linked into a folder on
+# PYTHONPATH, the tree imports as it is, with no pip, build or writable site-packages needed there.
+shim=$(mktemp -d)
+mkdir "$shim/metacontroller"
+ln -s "$PWD/model" "$shim/metacontroller/model"
+ln -s "$PWD/service" "$shim/metacontroller/service"
+export PYTHONPATH="$shim${PYTHONPATH:+:$PYTHONPATH}"
 PYTHONUNBUFFERED=1 python3 - "$catalog" "$minutes" "$@" <<'PY'
 import dataclasses, json, logging, os, shutil, sys
 from pathlib import Path
