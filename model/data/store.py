@@ -27,12 +27,12 @@ def trajectory_path(root: Path, task: str, index: int) -> Path:
     return root / task / f"{index:05d}{SUFFIX}"
 
 
-def _suite_spec(task: str) -> EmbodimentSpec:
-    from metacontroller.model.suite import TASKS, embodiment_spec  # dm_control: without it, pass a spec
+def _suite_robot(task: str) -> str:
+    from metacontroller.model.suite import TASKS  # dm_control: without it, pass a spec
 
     if task not in TASKS:
         raise KeyError(f"unknown task {task!r}")
-    return embodiment_spec(TASKS[task].embodiment)
+    return TASKS[task].embodiment
 
 
 class TaskDataset:
@@ -43,9 +43,19 @@ class TaskDataset:
         self, task: str, root: Path | None = None, check: bool = True, spec: EmbodimentSpec | None = None
     ) -> None:
         self.task = task
-        self.spec = spec or _suite_spec(task)
+        self._robot = spec.name if spec else _suite_robot(task)  # an unknown task fails here, not on reading
+        self._spec = spec
         self.folder = (root or datasets_root()) / task
         self.check = check
+
+    @cached_property
+    def spec(self) -> EmbodimentSpec:
+        # Compiled on first use: reading metadata or unchecked trajectories never needs the robot.
+        if self._spec is not None:
+            return self._spec
+        from metacontroller.model.suite import embodiment_spec
+
+        return embodiment_spec(self._robot)
 
     @cached_property
     def indices(self) -> list[int]:

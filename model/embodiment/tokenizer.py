@@ -20,7 +20,6 @@ class StateTokenizer:
     def __init__(self, spec: EmbodimentSpec) -> None:
         self.spec = spec
         joints = [t for t in spec.tokens if t.kind != "global"]
-        self._num_joints = len(joints)
         self._qpos = np.array([t.qpos_adr for t in joints], dtype=np.int64)
         self._qvel = np.array([t.qvel_adr for t in joints], dtype=np.int64)
         self._reference = np.array(spec.kinematics.reference).reshape(-1)
@@ -31,7 +30,7 @@ class StateTokenizer:
         last = {t.body: i for i, t in enumerate(joints)}
         self._hinge_link = np.array([last[joints[i].body] for i in self._hinge], dtype=np.int64)
         self._hinge_axis = np.array([joints[i].axis for i in self._hinge]).reshape(-1, 3)
-        zeros = np.zeros((1, self._num_joints))
+        zeros = np.zeros((1, len(joints)))
         self._hinge_quat0 = spec.kinematics.forward(zeros, zeros)[0][0, self._hinge_link]
         slides = [joints[i] for i in self._slide]
         self._slide_sign = np.array([t.sign for t in slides])
