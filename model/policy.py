@@ -74,7 +74,8 @@ class AdapterRuntime:
             actuated=torch.from_numpy(spec.actuated_mask),
             position=torch.arange(spec.num_tokens),
         )
-        self.cache = prepare(self.model, support_states, support_actions, self.layout)
+        self.cache = prepare(self.model, support_states, support_actions, self.layout,
+                             temperature=adapter.matching_temperature)
         self.serving = ServingModel.build(self.model, self.cache, dtype or default_serving_dtype())
 
     def new_policy(self) -> "Policy":

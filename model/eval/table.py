@@ -104,6 +104,9 @@ class TableConfig:
     run keeps (0: off; `FitConfig.ema`)."""
     anchor: float = 0.0
     """Ours: pull of the adapter toward the slots it started from (`FitConfig.anchor`; 0: off)."""
+    temperatures: tuple[float, ...] = FinetuneConfig.temperatures
+    """Ours: sigma's attention temperatures at serving; with several, the selection states choose one for
+    the selected snapshot (`FinetuneConfig.temperatures`)."""
     metamorph_learning_rate: float = 3e-4
     """MetaMorph fine-tuning (lower: every pre-trained weight moves)."""
     select_every: int = 300
@@ -143,6 +146,8 @@ class TableConfig:
         check_anchor(self.anchor)
         if len(self.state_noise) > 1 and not self.select_every:
             raise InvalidInputError("several state_noise levels need select_every > 0: selection picks one")
+        if len(self.temperatures) > 1 and not self.select_every:
+            raise InvalidInputError("several temperatures need select_every > 0: selection picks one")
 
     @property
     def method_ids(self) -> tuple[str, ...]:
@@ -220,6 +225,7 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
         settings.update(learning_rate=config.learning_rate, query_windows=_query_windows(config),
                         support_windows=config.support_windows, dropout=config.dropout)  # fmt: skip
         settings |= {"anchor": config.anchor} if config.anchor else {}
+        settings |= {"temperatures": list(config.temperatures)} if config.temperatures != (1.0,) else {}
     elif method == "fsdt":
         settings.update(learning_rate=config.learning_rate, model=asdict(FSDTConfig()))
     else:
@@ -239,7 +245,8 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
                                          batch_size=_query_windows(config), seed=config.seed,
                                          support_windows=config.support_windows, dropout=config.dropout,
                                          select_every=config.select_every, ema=config.ema,
-                                         state_noise=state_noise, anchor=config.anchor)  # fmt: skip
+                                         state_noise=state_noise, anchor=config.anchor,
+                                         temperatures=config.temperatures)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
         return task_runtime(backbone, adapter, task, demos).new_group(), dict(adapter.metadata["metrics"])

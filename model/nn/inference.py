@@ -9,6 +9,7 @@ Run under ``torch.inference_mode()`` with ``model.eval()``.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -46,8 +47,15 @@ class DemoCache:
 
 @torch.inference_mode()
 def prepare(model: MetaController, support_states: torch.Tensor, support_actions: torch.Tensor,
-            layout: TokenLayout, support_valid: torch.Tensor | None = None) -> DemoCache:
-    """Encode the demos: support_states (1, S, T, J, 3), support_actions (1, S, T, J), valid (1, S, T)."""
+            layout: TokenLayout, support_valid: torch.Tensor | None = None,
+            temperature: float = 1.0) -> DemoCache:
+    """Encode the demos: support_states (1, S, T, J, 3), support_actions (1, S, T, J), valid (1, S, T).
+
+    ``temperature`` multiplies sigma's attention logits (through its keys): above 1 each step attends to
+    fewer demo steps. Training episodes match a query against 4 support windows (40 keys), serving against
+    every window of every demo (2,500 for 5 demos), over which the same logits spread far more thinly."""
+    if not (math.isfinite(temperature) and temperature > 0):
+        raise ValueError(f"matching temperature must be a positive number, got {temperature!r}")
     _, S, T, J, _ = support_states.shape
     device = support_states.device
     if support_valid is None:
@@ -64,7 +72,8 @@ def prepare(model: MetaController, support_states: torch.Tensor, support_actions
     m_s = model.motion(z, task)  # (1, S, A, T, D)
     v_s = model.encode_actions(gather_streams(support_actions, streams, 3))  # (1, S, A, T, D)
     keys, values, key_mask = model.sigma.keys_values(m_s, v_s, support_valid)
-    return DemoCache(keys, values, key_mask, streams=streams, embodiment=embodiment, task=task, **rows)
+    return DemoCache(keys * temperature, values, key_mask, streams=streams, embodiment=embodiment, task=task,
+                     **rows)
 
 
 class StepPolicy:

@@ -6,6 +6,7 @@ training metrics. Written atomically, so a reader never sees a partial file.
 """
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,15 @@ class Adapter:
     @property
     def backbone_hash(self) -> str:
         return str(self.metadata["backbone_hash"])
+
+    @property
+    def matching_temperature(self) -> float:
+        """sigma's attention temperature at serving (`prepare`); 1 for adapters written before it existed."""
+        value = self.metadata.get("matching_temperature", 1.0)
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        if not (number and math.isfinite(value) and value > 0):
+            raise InvalidDataError(f"adapter matching_temperature must be a positive number, got {value!r}")
+        return float(value)
 
     def save(self, path: str | Path) -> None:
         path = Path(path)

@@ -13,6 +13,7 @@ row exactly as wide as the robot's tokens. The same query windows in 8 rows of 4
 thread: 449 -> 250 ms), since f_s and f_m run over 4 support windows per step instead of 32.
 """
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -78,6 +79,11 @@ class FinetuneConfig:
     five-task average moved 29.1 -> 30.7 / 30.8, so it stays off."""
     anchor: float = 0.0
     """Pull of the adapter's parameters toward the slots it started from (`FitConfig.anchor`; 0: off)."""
+    temperatures: tuple[float, ...] = (1.0,)
+    """sigma's attention temperature at serving (`prepare`). Snapshots are selected at the first; with
+    several, the kept snapshot is scored at each and keeps the best (which needs a selector). On the 8
+    held-out tasks' committed adapters, choosing among 1, 1.5, 2 and 3 on the selection states raised wolf
+    walk from 2.7 to 17.7 (results/README.md, thirty-fourth session)."""
     dropout: bool = False
     """Dropout and drop-path in the frozen backbone while the adapter trains. Off, the adapter fits the
     network that serving runs: the final loss fell 1.5-3.3x on all 8 held-out tasks (hopper-stand, 1,200
@@ -89,6 +95,9 @@ class FinetuneConfig:
         if not 0.0 < self.learning_rate <= 1.0:
             raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
         check_state_noise(self.state_noise)
+        positive = all(isinstance(t, int | float) and math.isfinite(t) and t > 0 for t in self.temperatures)
+        if not (self.temperatures and positive and len(set(self.temperatures)) == len(self.temperatures)):
+            raise InvalidInputError(f"temperatures must be distinct positive numbers: {self.temperatures!r}")
         check_anchor(self.anchor)
         for name in ("batch_size", "support_windows"):
             value = getattr(self, name)
@@ -165,6 +174,8 @@ def finetune(
     """Train a new adapter. With `select` (e.g. the mean return on held-out selection states, never the
     evaluation states), snapshots are scored along the way, the best one is returned and the learning
     curve is recorded in its metadata."""
+    if len(config.temperatures) > 1 and select is None:
+        raise InvalidInputError("several matching temperatures need a selector to choose among them")
     if config.lora_rank not in (None, backbone.config.lora_rank):
         raise InvalidInputError(
             f"lora_rank {config.lora_rank} differs from the backbone's rank {backbone.config.lora_rank}"
@@ -199,6 +210,7 @@ def finetune(
             "normalizer": data.normalizer,
             "initialized_from": source,
             "seen_embodiment": seen,
+            "matching_temperature": config.temperatures[0],
             "metrics": {"demonstrations": len(demos), "initial_losses": candidate_losses},
         }
         return Adapter(tensors=extract_adapter(model, 0, 0), metadata=metadata)
@@ -211,6 +223,13 @@ def finetune(
                   select=(lambda: select(snapshot())) if select else None, on_event=on_event,
                   should_stop=should_stop)  # fmt: skip
     adapter = snapshot()  # the model now holds the selected (or the last) snapshot
+    if len(config.temperatures) > 1 and select is not None:  # (without a selector, refused above)
+        scores = {}
+        for temperature in config.temperatures:
+            adapter.metadata["matching_temperature"] = temperature
+            scores[temperature] = select(adapter)
+        adapter.metadata["matching_temperature"] = max(scores, key=scores.__getitem__)  # the first best
+        metrics["temperature_scores"] = {str(t): score for t, score in scores.items()}
     adapter.metadata["metrics"].update(metrics)
     adapter.metadata["metrics"]["seconds"] = time.perf_counter() - started
     return adapter

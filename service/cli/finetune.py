@@ -23,6 +23,8 @@ class Args:
     """Query windows per step."""
     select_every: int = 300
     """Score a snapshot on the selection states every this many steps (0: keep the last)."""
+    temperatures: tuple[float, ...] = FinetuneConfig.temperatures
+    """sigma's attention temperatures at serving; with several, the selection states choose one."""
     output: Path | None = None
     """Adapter file (default: results/adapters/<task>-<shots>shot.safetensors)."""
     threads: int = 0
@@ -40,7 +42,7 @@ def run(args: Args) -> int:
         torch.set_num_threads(args.threads)
     backbone = load_backbone(args.backbone)
     config = FinetuneConfig(steps=args.steps, learning_rate=args.learning_rate, batch_size=args.batch_size,
-                            select_every=args.select_every)  # fmt: skip
+                            select_every=args.select_every, temperatures=args.temperatures)  # fmt: skip
 
     def show(event: dict) -> None:
         print(json.dumps(event), file=sys.stderr)

@@ -12,6 +12,7 @@ from support.demos import write_dataset
 
 from metacontroller.model.data.format import load, save
 from metacontroller.model.data.splits import default_splits, write_splits
+from metacontroller.model.train.adapter import Adapter
 
 
 def metacontroller(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
@@ -118,3 +119,19 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
         assert cached["runs"][0]["normalized_mean"] == cell["normalized_mean"]
     kept = swept / "table1-5shot" / "ours" / "reacher_four-easy-0.safetensors"
     assert kept.read_bytes() == (levels["ours"] / kept.name).read_bytes()
+
+    # Several matching temperatures: the selection states choose one for ours' kept snapshot, and the
+    # adapter the cell keeps is served at it.
+    tempered = results / "tempered"
+    out = metacontroller("table1", "--methods", "ours", "--tasks", "reacher_four-easy", "--backbone",
+                         "random", "--steps", "2", "--select-every", "2", "--eval-episodes", "1", "--results",
+                         str(tempered), "--threads", "1", "--temperatures", "1", "2", env=env)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    table = json.loads((tempered / "table1-5shot.json").read_text())
+    cell = table["methods"]["ours"]["tasks"]["reacher_four-easy"]
+    train = cell["runs"][0]["train"]
+    assert cell["settings"]["temperatures"] == [1.0, 2.0]
+    assert set(train["temperature_scores"]) == {"1.0", "2.0"}
+    adapter = Adapter.load(tempered / "table1-5shot" / "ours" / "reacher_four-easy-0.safetensors")
+    best = max(train["temperature_scores"], key=train["temperature_scores"].__getitem__)
+    assert adapter.matching_temperature == float(best)

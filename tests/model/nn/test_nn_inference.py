@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import replace
 
 import pytest
@@ -106,6 +107,29 @@ def test_fast_step_equals_full_window(config: ModelConfig, perturb, blocks: int,
                 window = states[max(0, t - T):t] + episode
                 expected = full_window_prediction(model, layout, support_states, support_actions, window)
                 torch.testing.assert_close(action, expected, rtol=0, atol=1e-5)
+
+
+def test_temperature_scales_sigmas_logits(config: ModelConfig, perturb) -> None:
+    model = perturbed_model(config, perturb, 1)
+    layout, support_states, support_actions = layout_and_demos(model.config)
+    sharp = copy.deepcopy(model)  # the same network with sigma's query projection, so its logits, x3
+    with torch.no_grad():
+        sharp.sigma.q.weight.mul_(3.0)
+        sharp.sigma.q.bias.mul_(3.0)
+    cache = prepare(model, support_states, support_actions, layout, temperature=3.0)
+    fast, reference = FastStepPolicy(ServingModel.build(model, cache)), StepPolicy(model, cache)
+    plain = StepPolicy(model, prepare(model, support_states, support_actions, layout))
+    states = torch.randn(config.history + 2, 5, 3, generator=torch.Generator().manual_seed(4))
+    for t in range(1, len(states) + 1):
+        action = reference.step(states[t - 1])
+        window = states[max(0, t - config.history):t]
+        expected = full_window_prediction(sharp, layout, support_states, support_actions, window)
+        torch.testing.assert_close(action, expected, rtol=0, atol=1e-5)
+        torch.testing.assert_close(fast.step(states[t - 1]), expected, rtol=0, atol=1e-5)
+        assert not torch.allclose(plain.step(states[t - 1]), expected, atol=1e-4)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="matching temperature must be a positive number"):
+            prepare(model, support_states, support_actions, layout, temperature=bad)
 
 
 def test_invalid_demo_steps_are_dropped(config: ModelConfig, model: MetaController) -> None:

@@ -155,6 +155,38 @@ def test_selection_keeps_the_best_snapshot_and_records_the_curve(tiny_backbone):
     assert metrics["selected_step"] == 2 and metrics["curve"] == [(1, 1.0), (2, 5.0), (3, 2.0)]
 
 
+def test_selection_chooses_the_matching_temperature_and_serving_uses_it(tiny_backbone, tmp_path):
+    env, demos = rollout_demos("pendulum-swingup", count=2, steps=20)
+    scored = []
+
+    def select(adapter: Adapter) -> float:  # the selection states favour temperature 2
+        scored.append(adapter.matching_temperature)
+        return -abs(adapter.matching_temperature - 2.0)
+
+    config = FinetuneConfig(steps=2, batch_size=1, select_every=1, temperatures=(1.0, 2.0, 3.0))
+    adapter = finetune(tiny_backbone, env.spec, demos, env.name, config, select=select)
+    assert scored == [1.0, 1.0, 1.0, 2.0, 3.0]  # both snapshots at the first, then the kept one at each
+    assert adapter.matching_temperature == 2.0
+    assert adapter.metadata["metrics"]["temperature_scores"] == {"1.0": -1.0, "2.0": -0.0, "3.0": -1.0}
+    adapter.save(tmp_path / "a.safetensors")
+    loaded = Adapter.load(tmp_path / "a.safetensors")
+    assert loaded.matching_temperature == 2.0
+    served = AdapterRuntime(tiny_backbone, loaded, env.spec, demos).cache.keys
+    plain = AdapterRuntime(tiny_backbone, dataclasses.replace(loaded, metadata={
+        **loaded.metadata, "matching_temperature": 1.0}), env.spec, demos).cache.keys  # fmt: skip
+    torch.testing.assert_close(served, 2.0 * plain)
+
+    with pytest.raises(InvalidInputError, match="need a selector"):
+        finetune(tiny_backbone, env.spec, demos, env.name, config)
+    for bad in ((), (1.0, 1.0), (0.0,), (float("inf"),)):
+        with pytest.raises(InvalidInputError, match="temperatures must be distinct positive numbers"):
+            FinetuneConfig(temperatures=bad)
+    for bad in (0, -2.0, "2", True):
+        with pytest.raises(InvalidDataError, match="matching_temperature must be a positive number"):
+            AdapterRuntime(tiny_backbone, dataclasses.replace(loaded, metadata={
+                **loaded.metadata, "matching_temperature": bad}), env.spec, demos)  # fmt: skip
+
+
 def test_finetune_repeats_exactly_whatever_ran_before_it():
     # Dropout on: its draws come from torch's global generator, which other work in the process moves.
     config = ModelConfig(hidden=32, heads=2, blocks=1, lora_rank=4, dropout=0.3, drop_path=0.1,
