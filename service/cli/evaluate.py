@@ -5,7 +5,8 @@ fine-tuning): how well meta-training learned the tasks it saw, closed-loop. `--o
 action error on N expert trajectories outside the support instead of rolling out."""
 
 import json
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
@@ -24,6 +25,8 @@ class Args:
     """`shipped`, `random` or a backbone directory (must be the adapter's)."""
     seeds: Literal["eval", "selection"] = "eval"
     """Which fixed initial states."""
+    temperature: float | None = None
+    """sigma's attention temperature to serve the adapter at, instead of its own (`matching_temperature`)."""
     action_noise: float = 0.0
     """Uniform action noise as a fraction of each actuator's range (paper: 0.02, 0.05, 0.1)."""
     video: Path | None = None
@@ -49,6 +52,8 @@ def run(args: Args) -> int:
     if args.open_loop < 0 or args.open_loop_steps < 0:
         raise SystemExit(f"--open-loop ({args.open_loop}) and --open-loop-steps ({args.open_loop_steps}) "
                          "must be >= 0")  # fmt: skip
+    if args.temperature is not None and not (math.isfinite(args.temperature) and args.temperature > 0):
+        raise SystemExit(f"--temperature must be a positive number, got {args.temperature}")
     backbone = load_backbone(args.backbone)
     if args.seen_task is not None:
         try:
@@ -60,6 +65,8 @@ def run(args: Args) -> int:
         adapter = Adapter.load(args.adapter, backbone_hash=backbone.hash)
         task = adapter.metadata["task"]
         demos = demonstrations(task, tuple(adapter.metadata.get("demo_ids", range(5))))
+    if args.temperature is not None:
+        adapter = replace(adapter, metadata={**adapter.metadata, "matching_temperature": args.temperature})
     if args.open_loop:
         from dataclasses import asdict
 
@@ -84,6 +91,7 @@ def run(args: Args) -> int:
         "task": task,
         "adapter": str(args.adapter) if args.adapter else adapter.metadata["slots"],
         "seeds": args.seeds,
+        "temperature": adapter.matching_temperature,
         "action_noise": args.action_noise,
         "return_mean": result.returns.mean,
         "return_stderr": result.returns.stderr,
