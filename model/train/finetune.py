@@ -82,8 +82,8 @@ class FinetuneConfig:
     temperatures: tuple[float, ...] = (1.0,)
     """sigma's attention temperature at serving (`prepare`). Snapshots are selected at the first; with
     several, the kept snapshot is scored at each and keeps the best (which needs a selector). Choosing among
-    1, 1.5, 2 and 3 so raised the 8 held-out tasks' seed-0 adapters from 28.3 to 30.9 on average, and wolf
-    walk over three adapters from 5.3 to 11.9 (results/README.md, thirty-fourth session)."""
+    1, 1.5, 2 and 3 so raised wolf walk over three adapters from 5.3 to 11.9 and moved six other held-out
+    tasks within their seeds' spread (+0.9 on the seven; results/README.md, thirty-fourth session)."""
     dropout: bool = False
     """Dropout and drop-path in the frozen backbone while the adapter trains. Off, the adapter fits the
     network that serving runs: the final loss fell 1.5-3.3x on all 8 held-out tasks (hopper-stand, 1,200
