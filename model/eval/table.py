@@ -34,7 +34,7 @@ from metacontroller.model.eval.fewshot import demo_ids, demonstrations, finetune
 from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
 from metacontroller.model.eval.rollout import LockstepController, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
-from metacontroller.model.train.finetune import FinetuneConfig
+from metacontroller.model.train.finetune import FinetuneConfig, check_temperatures
 from metacontroller.model.train.loop import FitConfig, check_anchor
 from metacontroller.model.train.metamorph import MetaMorphCheckpoint
 from metacontroller.model.weights import Backbone, load_backbone
@@ -146,6 +146,7 @@ class TableConfig:
         check_anchor(self.anchor)
         if len(self.state_noise) > 1 and not self.select_every:
             raise InvalidInputError("several state_noise levels need select_every > 0: selection picks one")
+        check_temperatures(self.temperatures)
         if len(self.temperatures) > 1 and not self.select_every:
             raise InvalidInputError("several temperatures need select_every > 0: selection picks one")
 

@@ -6,7 +6,6 @@ training metrics. Written atomically, so a reader never sees a partial file.
 """
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from safetensors.torch import load_file, safe_open, save_file
 
 from metacontroller.model.atomic import write_atomically
 from metacontroller.model.errors import AdapterMismatchError, InvalidDataError
+from metacontroller.model.nn.inference import is_temperature
 
 FORMAT = "metacontroller.adapter/v1"
 METADATA_KEY = "metacontroller.adapter"
@@ -36,8 +36,7 @@ class Adapter:
     def matching_temperature(self) -> float:
         """sigma's attention temperature at serving (`prepare`); 1 for adapters written before it existed."""
         value = self.metadata.get("matching_temperature", 1.0)
-        number = isinstance(value, int | float) and not isinstance(value, bool)
-        if not (number and math.isfinite(value) and value > 0):
+        if not is_temperature(value):
             raise InvalidDataError(f"adapter matching_temperature must be a positive number, got {value!r}")
         return float(value)
 

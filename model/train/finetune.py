@@ -13,7 +13,6 @@ row exactly as wide as the robot's tokens. The same query windows in 8 rows of 4
 thread: 449 -> 250 ms), since f_s and f_m run over 4 support windows per step instead of 32.
 """
 
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -34,6 +33,7 @@ from metacontroller.model.embodiment import EmbodimentSpec, Normalizer
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.nn.adapters import extract_adapter, freeze_shared, model_for_new_slot
 from metacontroller.model.nn.batch import EpisodeBatch
+from metacontroller.model.nn.inference import is_temperature
 from metacontroller.model.nn.model import MetaController
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.loop import FitConfig, check_anchor, fit
@@ -95,14 +95,18 @@ class FinetuneConfig:
         if not 0.0 < self.learning_rate <= 1.0:
             raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
         check_state_noise(self.state_noise)
-        positive = all(isinstance(t, int | float) and math.isfinite(t) and t > 0 for t in self.temperatures)
-        if not (self.temperatures and positive and len(set(self.temperatures)) == len(self.temperatures)):
-            raise InvalidInputError(f"temperatures must be distinct positive numbers: {self.temperatures!r}")
+        check_temperatures(self.temperatures)
         check_anchor(self.anchor)
         for name in ("batch_size", "support_windows"):
             value = getattr(self, name)
             if not isinstance(value, int) or not 1 <= value <= 256:
                 raise InvalidInputError(f"{name} must be an integer in [1, 256], got {value!r}")
+
+
+def check_temperatures(temperatures: tuple[float, ...]) -> None:
+    positive = all(is_temperature(t) for t in temperatures)
+    if not (temperatures and positive and len(set(temperatures)) == len(temperatures)):
+        raise InvalidInputError(f"temperatures must be distinct positive numbers: {temperatures!r}")
 
 
 def closest_seen_embodiments(backbone: Backbone, spec: EmbodimentSpec) -> list[str]:

@@ -5,7 +5,6 @@ fine-tuning): how well meta-training learned the tasks it saw, closed-loop. `--o
 action error on N expert trajectories outside the support instead of rolling out."""
 
 import json
-import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
@@ -44,6 +43,7 @@ class Args:
 def run(args: Args) -> int:
     from metacontroller.model.data.splits import load_splits
     from metacontroller.model.eval.fewshot import demonstrations, evaluate, score, seen_task_adapter
+    from metacontroller.model.nn.inference import is_temperature
     from metacontroller.model.train.adapter import Adapter
     from metacontroller.model.weights import load_backbone
 
@@ -52,7 +52,7 @@ def run(args: Args) -> int:
     if args.open_loop < 0 or args.open_loop_steps < 0:
         raise SystemExit(f"--open-loop ({args.open_loop}) and --open-loop-steps ({args.open_loop_steps}) "
                          "must be >= 0")  # fmt: skip
-    if args.temperature is not None and not (math.isfinite(args.temperature) and args.temperature > 0):
+    if args.temperature is not None and not is_temperature(args.temperature):
         raise SystemExit(f"--temperature must be a positive number, got {args.temperature}")
     backbone = load_backbone(args.backbone)
     if args.seen_task is not None:
