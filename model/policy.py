@@ -58,7 +58,7 @@ class AdapterRuntime:
             raise AdapterMismatchError(f"adapter is for embodiment {adapter.metadata.get('embodiment_id')!r}")
         self.spec = spec
         self.normalizer = Normalizer.from_dict(adapter.metadata["normalizer"])
-        self.model = model_from_adapter(backbone.model, adapter.tensors).eval()
+        self.model = model_from_adapter(backbone.model, adapter.tensors, adapter.lora_rank).eval()
         history = backbone.config.history
         data = tokenize(spec, demos, self.normalizer)
         # All demonstrations are the support set: cut each into consecutive history windows.

@@ -193,11 +193,10 @@ class Core:
             raise InvalidInputError(
                 f"steps must be at most {self.settings.max_finetune_steps}, got {config.steps}"
             )
-        if self.backbone.ready and config.lora_rank not in (None, self.backbone.get().config.lora_rank):
-            rank = self.backbone.get().config.lora_rank
-            raise InvalidInputError(
-                f"lora_rank must equal the backbone's rank {rank}, got {config.lora_rank}"
-            )
+        hidden = self.backbone.get().config.hidden if self.backbone.ready else None
+        if hidden is not None and config.lora_rank is not None and config.lora_rank > hidden:
+            raise InvalidInputError(f"lora_rank must be at most the backbone's hidden size {hidden}, "
+                                    f"got {config.lora_rank}")  # fmt: skip
         active = sum(self.jobs.count_jobs(ACTIVE_STATUSES).values())
         if active >= self.settings.max_queued_jobs:
             raise ResourceExhaustedError(f"{active} jobs are queued or running; retry later")

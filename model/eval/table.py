@@ -107,6 +107,8 @@ class TableConfig:
     temperatures: tuple[float, ...] = FinetuneConfig.temperatures
     """Ours: sigma's attention temperatures at serving; with several, the selection states choose one for
     the selected snapshot (`FinetuneConfig.temperatures`)."""
+    lora_rank: int | None = FinetuneConfig.lora_rank
+    """Ours: rank of the adapter's LoRA factors (None: the backbone's; `FinetuneConfig.lora_rank`)."""
     metamorph_learning_rate: float = 3e-4
     """MetaMorph fine-tuning (lower: every pre-trained weight moves)."""
     select_every: int = 300
@@ -149,6 +151,7 @@ class TableConfig:
         check_temperatures(self.temperatures)
         if len(self.temperatures) > 1 and not self.select_every:
             raise InvalidInputError("several temperatures need select_every > 0: selection picks one")
+        FinetuneConfig(lora_rank=self.lora_rank)  # refuses a bad rank before any cell trains
 
     @property
     def method_ids(self) -> tuple[str, ...]:
@@ -227,6 +230,7 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
                         support_windows=config.support_windows, dropout=config.dropout)  # fmt: skip
         settings |= {"anchor": config.anchor} if config.anchor else {}
         settings |= {"temperatures": list(config.temperatures)} if config.temperatures != (1.0,) else {}
+        settings |= {"lora_rank": config.lora_rank} if config.lora_rank is not None else {}
     elif method == "fsdt":
         settings.update(learning_rate=config.learning_rate, model=asdict(FSDTConfig()))
     else:
@@ -247,7 +251,8 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
                                          support_windows=config.support_windows, dropout=config.dropout,
                                          select_every=config.select_every, ema=config.ema,
                                          state_noise=state_noise, anchor=config.anchor,
-                                         temperatures=config.temperatures)  # fmt: skip
+                                         temperatures=config.temperatures,
+                                         lora_rank=config.lora_rank)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
         return task_runtime(backbone, adapter, task, demos).new_group(), dict(adapter.metadata["metrics"])

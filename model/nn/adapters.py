@@ -9,13 +9,14 @@ named ``embodiment.<parameter>`` / ``task.<parameter>`` without the slot dimensi
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .blocks import SLOT_PARAMETER_NAMES
+from .blocks import SLOT_PARAMETER_NAMES, AdaptiveLinear
 from .model import MetaController
 
 EMBODIMENT, TASK = "embodiment", "task"
@@ -55,9 +56,11 @@ def extract_adapter(model: MetaController, embodiment: int, task: int) -> dict[s
             for name, kind in adaptive_parameters(model).items()}
 
 
-def _single_slot_model(backbone: MetaController) -> MetaController:
-    """A fresh one-slot model carrying the backbone's shared weights (its slot is still at initialization)."""
-    config = replace(backbone.config, n_embodiment_slots=1, n_task_slots=1)
+def _single_slot_model(backbone: MetaController, rank: int | None = None) -> MetaController:
+    """A fresh one-slot model carrying the backbone's shared weights (its slot is still at initialization),
+    with LoRA factors of ``rank`` (None: the backbone's)."""
+    rank = backbone.config.lora_rank if rank is None else rank
+    config = replace(backbone.config, n_embodiment_slots=1, n_task_slots=1, lora_rank=rank)
     model = MetaController(config).to(next(backbone.parameters()).device)
     kinds = adaptive_parameters(backbone)
     shared = {k: v for k, v in backbone.state_dict().items() if k not in kinds}
@@ -67,10 +70,37 @@ def _single_slot_model(backbone: MetaController) -> MetaController:
     return model
 
 
+def resized_lora(a: torch.Tensor, b: torch.Tensor, parts: int,
+                 rank: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """One slot's LoRA factors a (d_in, parts*r), b (parts, r, d_out) at another ``rank``.
+
+    Larger: the same update, the new components as a fresh slot's (random a, zero b). Smaller: the best
+    rank-``rank`` approximation of each part's update a b (its SVD), with orthonormal columns in a (a fresh
+    slot's scale: unit columns) and the singular values in b, so that a zero update keeps a trainable a.
+    """
+    d_in, (_, r, d_out) = a.shape[0], b.shape
+    if rank == r:
+        return a, b
+    a = a.reshape(d_in, parts, r)
+    if rank > r:
+        grown_a = torch.randn(d_in, parts, rank, device=a.device) / math.sqrt(d_in)
+        grown_a[:, :, :r] = a
+        grown_b = b.new_zeros(parts, rank, d_out)
+        grown_b[:, :r] = b
+        return grown_a.reshape(d_in, parts * rank), grown_b
+    update = torch.einsum("ipr,pro->pio", a, b)  # (parts, d_in, d_out)
+    u, s, vh = torch.linalg.svd(update, full_matrices=False)
+    cut_a = u[:, :, :rank].permute(1, 0, 2)  # (d_in, parts, rank)
+    cut_b = s[:, :rank].unsqueeze(-1) * vh[:, :rank]  # (parts, rank, d_out)
+    return cut_a.reshape(d_in, parts * rank).contiguous(), cut_b.contiguous()
+
+
 @torch.no_grad()
-def model_from_adapter(backbone: MetaController, adapter: dict[str, torch.Tensor]) -> MetaController:
-    """One-slot model (slot 0 / 0) = backbone's shared weights + the given adapter."""
-    model = _single_slot_model(backbone)
+def model_from_adapter(backbone: MetaController, adapter: dict[str, torch.Tensor],
+                       rank: int | None = None) -> MetaController:
+    """One-slot model (slot 0 / 0) = backbone's shared weights + the given adapter of LoRA ``rank``
+    (None: the backbone's)."""
+    model = _single_slot_model(backbone, rank)
     params = dict(model.named_parameters())
     kinds = adaptive_parameters(model)
     expected = {f"{kind}.{name}" for name, kind in kinds.items()}
@@ -88,21 +118,34 @@ def model_from_adapter(backbone: MetaController, adapter: dict[str, torch.Tensor
 
 @torch.no_grad()
 def model_for_new_slot(backbone: MetaController, embodiment: int | None = None, task: int | None = None,
-                       source_tokens: int | None = None, target_tokens: int | None = None) -> MetaController:
-    """One-slot model for fine-tuning a new (embodiment, task).
+                       source_tokens: int | None = None, target_tokens: int | None = None,
+                       rank: int | None = None) -> MetaController:
+    """One-slot model for fine-tuning a new (embodiment, task), with LoRA factors of ``rank`` (None: the
+    backbone's).
 
-    The new slot starts as a copy of the backbone's slot ``embodiment`` / ``task``, or fresh when None
-    (identity LoRA, zero biases, gamma 1, newly drawn p_s^E and extras projection). When the copied
-    embodiment has ``source_tokens`` tokens and the new one ``target_tokens``, the first ``source_tokens``
-    rows of p_s^E are linearly interpolated to ``target_tokens`` rows (reacher-three -> reacher-four).
+    The new slot starts as a copy of the backbone's slot ``embodiment`` / ``task`` (its LoRA factors
+    ``resized_lora`` to ``rank``), or fresh when None (identity LoRA, zero biases, gamma 1, newly drawn
+    p_s^E and extras projection). When the copied embodiment has ``source_tokens`` tokens and the new one
+    ``target_tokens``, the first ``source_tokens`` rows of p_s^E are linearly interpolated to
+    ``target_tokens`` rows (reacher-three -> reacher-four).
     """
-    model = _single_slot_model(backbone)
+    model = _single_slot_model(backbone, rank)
     source = dict(backbone.named_parameters())
     params = dict(model.named_parameters())
     slots = {EMBODIMENT: embodiment, TASK: task}
-    for name, kind in adaptive_parameters(model).items():
-        if slots[kind] is not None:
+    kinds = adaptive_parameters(model)
+    for name, kind in kinds.items():
+        if slots[kind] is not None and not name.endswith((".lora_a", ".lora_b")):
             params[name][0].copy_(source[name][slots[kind]])
+    seen_layers = dict(backbone.named_modules())
+    for name, layer in model.named_modules():
+        slot = slots.get(kinds.get(f"{name}.lora_a", ""))
+        if isinstance(layer, AdaptiveLinear) and slot is not None:
+            seen = seen_layers[name]
+            assert isinstance(seen, AdaptiveLinear)
+            a, b = resized_lora(seen.lora_a[slot], seen.lora_b[slot], layer.parts, model.config.lora_rank)
+            layer.lora_a[0].copy_(a)
+            layer.lora_b[0].copy_(b)
     if embodiment is not None and source_tokens is not None and target_tokens is not None:
         max_tokens = model.config.max_tokens
         if not (0 < source_tokens <= max_tokens and 0 < target_tokens <= max_tokens):

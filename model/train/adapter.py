@@ -33,6 +33,14 @@ class Adapter:
         return str(self.metadata["backbone_hash"])
 
     @property
+    def lora_rank(self) -> int:
+        """Rank of the adapter's LoRA factors (fine-tuning may choose one other than the backbone's)."""
+        value = self.metadata.get("lora_rank")
+        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            raise InvalidDataError(f"adapter lora_rank must be a positive integer, got {value!r}")
+        return value
+
+    @property
     def matching_temperature(self) -> float:
         """sigma's attention temperature at serving (`prepare`); 1 for adapters written before it existed."""
         value = self.metadata.get("matching_temperature", 1.0)

@@ -55,7 +55,10 @@ class FinetuneConfig:
     learning_rate: float = 1e-3
     """AdamW learning rate of the adapter parameters."""
     lora_rank: int | None = None
-    """Must equal the backbone's rank (slots are shaped by it); None takes the backbone's."""
+    """Rank of the adapter's LoRA factors (None: the backbone's; the paper searched 4, 8 and 16). Another
+    rank starts from the copied slots' factors resized (`resized_lora`: the same update when higher, its best
+    approximation when lower, which also holds for a seen robot's frozen embodiment slot); serving folds
+    the factors into dense weights, so the rank costs nothing per step."""
     batch_size: int = 32
     """Query windows per step (matched against one shared set of `support_windows` support windows)."""
     support_windows: int = 4
@@ -95,6 +98,9 @@ class FinetuneConfig:
         if not 0.0 < self.learning_rate <= 1.0:
             raise InvalidInputError(f"learning_rate must be in (0, 1], got {self.learning_rate!r}")
         check_state_noise(self.state_noise)
+        rank = self.lora_rank
+        if rank is not None and (not isinstance(rank, int) or isinstance(rank, bool) or rank < 1):
+            raise InvalidInputError(f"lora_rank must be a positive integer, got {rank!r}")
         check_temperatures(self.temperatures)
         check_anchor(self.anchor)
         for name in ("batch_size", "support_windows"):
@@ -140,10 +146,12 @@ def _demo_loss(model: MetaController, batches: Sequence[EpisodeBatch]) -> float:
 
 
 def starting_model(
-    backbone: Backbone, spec: EmbodimentSpec, batches: Sequence[EpisodeBatch], robots: Sequence[str]
+    backbone: Backbone, spec: EmbodimentSpec, batches: Sequence[EpisodeBatch], robots: Sequence[str],
+    rank: int | None = None,
 ) -> tuple[MetaController, str | None, dict[str, float]]:
-    """The one-slot model fine-tuning starts from, the "embodiment/task" whose slots it copies, and the
-    loss on `batches` (windows of the demos) of every candidate.
+    """The one-slot model fine-tuning starts from (LoRA of `rank`, None: the backbone's), the
+    "embodiment/task" whose slots it copies, and the loss on `batches` (windows of the demos) of every
+    candidate.
 
     Candidates are the tasks of the seen `robots` (the robot `spec` is, if seen, else those with the
     closest token layout); the one whose slots best predict the demos' actions wins. So a new task of a seen
@@ -156,13 +164,13 @@ def starting_model(
         for task in [task for task in backbone.tasks if task.split("-")[0] == name] or [None]:
             model = model_for_new_slot(
                 backbone.model, embodiment=seen.slot, task=backbone.tasks[task] if task else None,
-                source_tokens=len(seen.kinds), target_tokens=spec.num_tokens)  # fmt: skip
+                source_tokens=len(seen.kinds), target_tokens=spec.num_tokens, rank=rank)  # fmt: skip
             key = f"{name}/{task}"
             losses[key] = _demo_loss(model, batches)
             if losses[key] < best[0]:
                 best = (losses[key], model, key)
     _, model, source = best
-    return (model or model_for_new_slot(backbone.model)).train(), source, losses
+    return (model or model_for_new_slot(backbone.model, rank=rank)).train(), source, losses
 
 
 def finetune(
@@ -180,10 +188,10 @@ def finetune(
     curve is recorded in its metadata."""
     if len(config.temperatures) > 1 and select is None:
         raise InvalidInputError("several matching temperatures need a selector to choose among them")
-    if config.lora_rank not in (None, backbone.config.lora_rank):
-        raise InvalidInputError(
-            f"lora_rank {config.lora_rank} differs from the backbone's rank {backbone.config.lora_rank}"
-        )
+    rank = backbone.config.lora_rank if config.lora_rank is None else config.lora_rank
+    if rank > backbone.config.hidden:
+        raise InvalidInputError(f"lora_rank must be at most the backbone's hidden size "
+                                f"{backbone.config.hidden}, got {rank}")  # fmt: skip
     started = time.perf_counter()
     # A seen robot keeps what meta-training learned of it, its tokens' normalizer and its embodiment slot:
     # on walker walk-backwards that took every one of three runs above every run that refitted and retrained
@@ -201,7 +209,7 @@ def finetune(
     probe = np.random.default_rng(config.seed + 1)  # fixed windows: every candidate sees the same ones
     robots = [seen] if seen else closest_seen_embodiments(backbone, spec)
     batches = [sample(probe) for _ in range(2)]
-    model, source, candidate_losses = starting_model(backbone, spec, batches, robots)
+    model, source, candidate_losses = starting_model(backbone, spec, batches, robots, rank)
     trainable = freeze_shared(model, embodiment=seen is None)
 
     def snapshot() -> Adapter:
@@ -209,7 +217,7 @@ def finetune(
             "backbone_hash": backbone.hash,
             "embodiment_id": spec.id,
             "task": task,
-            "lora_rank": backbone.config.lora_rank,
+            "lora_rank": rank,
             "num_tokens": spec.num_tokens,
             "normalizer": data.normalizer,
             "initialized_from": source,

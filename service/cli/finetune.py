@@ -25,6 +25,8 @@ class Args:
     """Score a snapshot on the selection states every this many steps (0: keep the last)."""
     temperatures: tuple[float, ...] = FinetuneConfig.temperatures
     """sigma's attention temperatures at serving; with several, the selection states choose one."""
+    lora_rank: int | None = FinetuneConfig.lora_rank
+    """Rank of the adapter's LoRA factors (default: the backbone's)."""
     output: Path | None = None
     """Adapter file (default: results/adapters/<task>-<shots>shot.safetensors)."""
     threads: int = 0
@@ -42,7 +44,8 @@ def run(args: Args) -> int:
         torch.set_num_threads(args.threads)
     backbone = load_backbone(args.backbone)
     config = FinetuneConfig(steps=args.steps, learning_rate=args.learning_rate, batch_size=args.batch_size,
-                            select_every=args.select_every, temperatures=args.temperatures)  # fmt: skip
+                            select_every=args.select_every, temperatures=args.temperatures,
+                            lora_rank=args.lora_rank)  # fmt: skip
 
     def show(event: dict) -> None:
         print(json.dumps(event), file=sys.stderr)

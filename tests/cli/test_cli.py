@@ -28,6 +28,8 @@ def test_invalid_flags_fail_with_the_reason_not_a_traceback():
     out = metacontroller("table1", "--state-noise", "0", "0.1", "--select-every", "0")
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert "metacontroller table1: error: several state_noise levels need select_every > 0" in out.stderr
+    out = metacontroller("table1", "--lora-rank", "0")
+    assert out.returncode == 2 and "table1: error: lora_rank must be a positive integer" in out.stderr
     out = metacontroller("evaluate", "--adapter", "a.safetensors", "--temperature", "0")
     assert out.returncode == 1 and "--temperature must be a positive number, got 0.0" in out.stderr
 

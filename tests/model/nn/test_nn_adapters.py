@@ -15,6 +15,7 @@ from metacontroller.model.nn.adapters import (
     freeze_shared,
     model_for_new_slot,
     model_from_adapter,
+    resized_lora,
 )
 from metacontroller.model.nn.config import ModelConfig
 from metacontroller.model.nn.model import MetaController
@@ -75,6 +76,40 @@ def test_new_slot_copies_source_and_interpolates(config: ModelConfig, model: Met
     torch.testing.assert_close(target[0], source[0])
     torch.testing.assert_close(target[3], source[2])
     torch.testing.assert_close(target[1], (source[0] + 2 * source[1]) / 3)  # at 2/3 of the way
+
+
+def test_new_slot_at_a_higher_rank_is_the_same_adapter(config: ModelConfig, model: MetaController,
+                                                       tmp_path) -> None:
+    grown = model_for_new_slot(model, embodiment=1, task=1, rank=2 * config.lora_rank).eval()
+    assert grown.f_m.blocks[0].qkv.lora_b.shape[2] == 2 * config.lora_rank
+    batch = random_batch(config, batch_size=1, S=2, Q=1, J=6, seed=7, pack=False)
+    batch.embodiment[:], batch.task[:] = 1, 1
+    expected = model.predict(batch)
+    batch.embodiment[:], batch.task[:] = 0, 0
+    torch.testing.assert_close(grown.predict(batch), expected, rtol=0, atol=1e-5)
+    # Its adapter round-trips at its own rank, and only there.
+    save_file(extract_adapter(grown, 0, 0), str(tmp_path / "grown.safetensors"))
+    adapter = load_file(str(tmp_path / "grown.safetensors"))
+    loaded = model_from_adapter(model, adapter, rank=2 * config.lora_rank).eval()
+    torch.testing.assert_close(loaded.predict(batch), expected, rtol=0, atol=1e-5)
+    with pytest.raises(ValueError, match="lora_a has shape"):
+        model_from_adapter(model, adapter)
+
+
+def test_lower_rank_keeps_the_best_approximation_of_each_update() -> None:
+    torch.manual_seed(0)
+    d_in, parts, rank, d_out = 6, 3, 4, 5
+    a, b = torch.randn(d_in, parts * rank), torch.randn(parts, rank, d_out)
+    cut_a, cut_b = resized_lora(a, b, parts, 2)
+    assert cut_a.shape == (d_in, parts * 2) and cut_b.shape == (parts, 2, d_out)
+    for p in range(parts):
+        update = a.view(d_in, parts, rank)[:, p] @ b[p]
+        u, s, vh = torch.linalg.svd(update)
+        best = u[:, :2] @ torch.diag(s[:2]) @ vh[:2]
+        torch.testing.assert_close(cut_a.view(d_in, parts, 2)[:, p] @ cut_b[p], best, rtol=0, atol=1e-5)
+    # A zero update (a fresh slot's) keeps a nonzero down-projection, so the factors still train.
+    zero_a, zero_b = resized_lora(a, torch.zeros_like(b), parts, 2)
+    assert zero_b.abs().max() == 0 and zero_a.norm(dim=0).min() > 0.99
 
 
 def test_fresh_task_slot_matches_backbone_without_adaptation(config: ModelConfig) -> None:

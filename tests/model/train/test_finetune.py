@@ -133,8 +133,10 @@ def test_cancel_and_bad_inputs(tiny_backbone):
         FinetuneConfig(support_windows=0)
     with pytest.raises(InvalidInputError, match="state_noise must be in"):
         FinetuneConfig(state_noise=-0.1)
-    with pytest.raises(InvalidInputError, match="differs from the backbone's rank"):
-        finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(lora_rank=16))
+    with pytest.raises(InvalidInputError, match="lora_rank must be a positive integer"):
+        FinetuneConfig(lora_rank=0)
+    with pytest.raises(InvalidInputError, match="lora_rank must be at most the backbone's hidden size 32"):
+        finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(lora_rank=64))
 
 
 def test_backbone_save_load_round_trip(tiny_backbone, tmp_path):
@@ -185,6 +187,24 @@ def test_selection_chooses_the_matching_temperature_and_serving_uses_it(tiny_bac
         with pytest.raises(InvalidDataError, match="matching_temperature must be a positive number"):
             AdapterRuntime(tiny_backbone, dataclasses.replace(loaded, metadata={
                 **loaded.metadata, "matching_temperature": bad}), env.spec, demos)  # fmt: skip
+
+
+def test_an_adapter_of_a_lower_rank_trains_and_serves(tiny_backbone, tmp_path):
+    env, demos = rollout_demos("reacher_four-easy", count=3)
+    rank = tiny_backbone.config.lora_rank // 2
+    adapter = finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(steps=3, batch_size=2,
+                       lora_rank=rank))  # fmt: skip
+    assert adapter.metadata["lora_rank"] == rank
+    assert adapter.tensors["task.f_m.blocks.0.fc1.lora_b"].shape == (1, rank, 4 * tiny_backbone.config.hidden)
+    adapter.save(tmp_path / "a.safetensors")
+    loaded = Adapter.load(tmp_path / "a.safetensors")
+    policy = AdapterRuntime(tiny_backbone, loaded, env.spec, demos).new_policy()
+    obs = env.reset(seed=3)
+    assert policy.act(obs.qpos, obs.qvel, obs.extras).shape == (env.spec.nu,)
+    for bad in (None, 0, "2", True):
+        with pytest.raises(InvalidDataError, match="lora_rank must be a positive integer"):
+            AdapterRuntime(tiny_backbone, dataclasses.replace(loaded, metadata={
+                **loaded.metadata, "lora_rank": bad}), env.spec, demos)  # fmt: skip
 
 
 def test_finetune_repeats_exactly_whatever_ran_before_it():
