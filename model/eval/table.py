@@ -337,6 +337,8 @@ def _task_cell(method: str, task: str, config: TableConfig, sources: _Sources, w
     <method>/state-noise-<level>/, and each training seed keeps the level whose run has the best selection
     score (never the evaluation states); ours' kept adapter is copied to <method>/."""
     cell_dir = config.results / config.name / method
+    if method == "ours" and config.lora_rank == sources.backbone.config.lora_rank:
+        config = replace(config, lora_rank=None)  # the backbone's own rank is the default: the same cells
 
     def settings(config: TableConfig) -> dict[str, Any]:
         return json.loads(json.dumps(_settings(config, method, task, weights, tuple(seeds))))

@@ -13,6 +13,7 @@ from support.demos import write_dataset
 from metacontroller.model.data.format import load, save
 from metacontroller.model.data.splits import default_splits, write_splits
 from metacontroller.model.train.adapter import Adapter
+from metacontroller.model.weights.backbone import Backbone
 
 
 def metacontroller(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
@@ -78,6 +79,11 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     # A second run finds every cell cached; other settings would recompute.
     out = metacontroller(*args, env=env)
     assert out.returncode == 0 and out.stderr.count('"cached"') == 3, out.stderr[-3000:]
+    # Naming the backbone's own LoRA rank is the default, so ours' cell is the same one.
+    ours_only = ["ours" if a == "ours,fsdt,metamorph" else a for a in args]
+    rank = str(Backbone.random().config.lora_rank)
+    out = metacontroller(*ours_only, "--lora-rank", rank, env=env)
+    assert out.returncode == 0 and out.stderr.count('"cached"') == 1, out.stderr[-3000:]
 
     # A second training seed trains once more per cell, reuses the first run, and averages both.
     fsdt_only = ["fsdt" if a == "ours,fsdt,metamorph" else a for a in args]
