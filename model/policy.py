@@ -76,7 +76,8 @@ class AdapterRuntime:
         )
         self.cache = prepare(self.model, support_states, support_actions, self.layout,
                              temperature=adapter.matching_temperature)
-        self.serving = ServingModel.build(self.model, self.cache, dtype or default_serving_dtype())
+        self.serving = ServingModel.build(self.model, self.cache, dtype or default_serving_dtype(),
+                                          action_gain=adapter.action_gain)
 
     def new_policy(self) -> "Policy":
         return Policy(self)

@@ -34,7 +34,7 @@ from metacontroller.model.eval.fewshot import demo_ids, demonstrations, finetune
 from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
 from metacontroller.model.eval.rollout import LockstepController, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
-from metacontroller.model.train.finetune import FinetuneConfig, check_temperatures
+from metacontroller.model.train.finetune import FinetuneConfig, check_factors
 from metacontroller.model.train.loop import FitConfig, check_anchor
 from metacontroller.model.train.metamorph import MetaMorphCheckpoint
 from metacontroller.model.weights import Backbone, load_backbone
@@ -107,6 +107,9 @@ class TableConfig:
     temperatures: tuple[float, ...] = FinetuneConfig.temperatures
     """Ours: sigma's attention temperatures at serving; with several, the selection states choose one for
     the selected snapshot (`FinetuneConfig.temperatures`)."""
+    action_gains: tuple[float, ...] = FinetuneConfig.action_gains
+    """Ours: factors on the action head's output before its tanh at serving; with several, the selection
+    states choose one after the temperature (`FinetuneConfig.action_gains`)."""
     lora_rank: int | None = FinetuneConfig.lora_rank
     """Ours: rank of the adapter's LoRA factors (None: the backbone's; `FinetuneConfig.lora_rank`)."""
     metamorph_learning_rate: float = 3e-4
@@ -148,9 +151,11 @@ class TableConfig:
         check_anchor(self.anchor)
         if len(self.state_noise) > 1 and not self.select_every:
             raise InvalidInputError("several state_noise levels need select_every > 0: selection picks one")
-        check_temperatures(self.temperatures)
-        if len(self.temperatures) > 1 and not self.select_every:
-            raise InvalidInputError("several temperatures need select_every > 0: selection picks one")
+        for name in ("temperatures", "action_gains"):
+            factors = getattr(self, name)
+            check_factors(name, factors)
+            if len(factors) > 1 and not self.select_every:
+                raise InvalidInputError(f"several {name} need select_every > 0: selection picks one")
         FinetuneConfig(lora_rank=self.lora_rank)  # refuses a bad rank before any cell trains
 
     @property
@@ -230,6 +235,7 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
                         support_windows=config.support_windows, dropout=config.dropout)  # fmt: skip
         settings |= {"anchor": config.anchor} if config.anchor else {}
         settings |= {"temperatures": list(config.temperatures)} if config.temperatures != (1.0,) else {}
+        settings |= {"action_gains": list(config.action_gains)} if config.action_gains != (1.0,) else {}
         settings |= {"lora_rank": config.lora_rank} if config.lora_rank is not None else {}
     elif method == "fsdt":
         settings.update(learning_rate=config.learning_rate, model=asdict(FSDTConfig()))
@@ -252,6 +258,7 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
                                          select_every=config.select_every, ema=config.ema,
                                          state_noise=state_noise, anchor=config.anchor,
                                          temperatures=config.temperatures,
+                                         action_gains=config.action_gains,
                                          lora_rank=config.lora_rank)  # fmt: skip
         adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")

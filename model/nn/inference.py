@@ -45,8 +45,8 @@ class DemoCache:
     """(1,)."""
 
 
-def is_temperature(value: object) -> bool:
-    """Whether ``value`` can be sigma's temperature (``prepare``): a finite positive number."""
+def is_positive_number(value: object) -> bool:
+    """Whether ``value`` is a finite positive number (sigma's temperature, the action gain)."""
     number = isinstance(value, int | float) and not isinstance(value, bool)
     return number and math.isfinite(value) and value > 0  # type: ignore[arg-type,operator]
 
@@ -60,7 +60,7 @@ def prepare(model: MetaController, support_states: torch.Tensor, support_actions
     ``temperature`` multiplies sigma's attention logits (through its keys): above 1 each step attends to
     fewer demo steps. Training episodes match a query against 4 support windows (40 keys), serving against
     every window of every demo (2,500 for 5 demos), over which the same logits spread far more thinly."""
-    if not is_temperature(temperature):
+    if not is_positive_number(temperature):
         raise ValueError(f"matching temperature must be a positive number, got {temperature!r}")
     _, S, T, J, _ = support_states.shape
     device = support_states.device

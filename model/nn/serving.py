@@ -2,8 +2,9 @@
 
 ``ServingModel.build`` runs once per adapter. It folds the one-slot model's adapters into ordinary weights
 (LoRA ``W + (A B)^T``, slot biases into the linear and LayerNorm biases, LayerScale gamma into the branch's
-output projection, the attention scale 1/sqrt(hs) into the query rows), turns the token layout into one
-embedding weight and bias per token, and lays sigma's demo keys and values out for SDPA's fused kernel.
+output projection, the attention scale 1/sqrt(hs) into the query rows, an adapter's action gain into the
+head), turns the token layout into one embedding weight and bias per token, and lays sigma's demo keys and
+values out for SDPA's fused kernel.
 ``FastStepPolicy`` then does per control step what ``StepPolicy`` does, with the same numbers in fp32:
 embed and f_s for the new step only, f_m over the window, sigma, and h (whose last block runs on the last
 position only: the step returns that position's action). f_s is the only stage that mixes tokens, so f_m,
@@ -149,9 +150,10 @@ class ServingModel:
 
     @classmethod
     @torch.no_grad()
-    def build(cls, model: MetaController, cache: DemoCache,
-              dtype: torch.dtype = torch.float32) -> ServingModel:
-        """Fold a CPU ``model`` and its demo ``cache`` (from ``prepare``) into dense tensors of ``dtype``."""
+    def build(cls, model: MetaController, cache: DemoCache, dtype: torch.dtype = torch.float32,
+              action_gain: float = 1.0) -> ServingModel:
+        """Fold a CPU ``model`` and its demo ``cache`` (from ``prepare``) into dense tensors of ``dtype``;
+        ``action_gain`` multiplies the head's output before its tanh (an adapter's ``action_gain``)."""
         if next(model.parameters()).device.type != "cpu":
             raise ValueError("ServingModel is the CPU serving path; build it from a CPU model")
         config = model.config
@@ -183,7 +185,8 @@ class ServingModel:
             f_m=f_m, f_m_norm=f_m_norm,
             sigma_q=_linear(model.sigma.q, None, torch.full((D,), 1.0 / math.sqrt(D // H))),
             keys=keys.contiguous(), values=values.contiguous(),
-            sigma_out=_linear(model.sigma.out, None), h=h, h_norm=h_norm, head=_linear(model.head, None),
+            sigma_out=_linear(model.sigma.out, None), h=h, h_norm=h_norm,
+            head=_linear(model.head, None, torch.full((1,), float(action_gain))),
         ), dtype)
 
     @property

@@ -16,7 +16,7 @@ from safetensors.torch import load_file, safe_open, save_file
 
 from metacontroller.model.atomic import write_atomically
 from metacontroller.model.errors import AdapterMismatchError, InvalidDataError
-from metacontroller.model.nn.inference import is_temperature
+from metacontroller.model.nn.inference import is_positive_number
 
 FORMAT = "metacontroller.adapter/v1"
 METADATA_KEY = "metacontroller.adapter"
@@ -44,8 +44,17 @@ class Adapter:
     def matching_temperature(self) -> float:
         """sigma's attention temperature at serving (`prepare`); 1 for adapters written before it existed."""
         value = self.metadata.get("matching_temperature", 1.0)
-        if not is_temperature(value):
+        if not is_positive_number(value):
             raise InvalidDataError(f"adapter matching_temperature must be a positive number, got {value!r}")
+        return float(value)
+
+    @property
+    def action_gain(self) -> float:
+        """Factor on the action head's output before its tanh at serving; 1 for adapters written before it
+        existed."""
+        value = self.metadata.get("action_gain", 1.0)
+        if not is_positive_number(value):
+            raise InvalidDataError(f"adapter action_gain must be a positive number, got {value!r}")
         return float(value)
 
     def save(self, path: str | Path) -> None:

@@ -33,7 +33,7 @@ from metacontroller.model.embodiment import EmbodimentSpec, Normalizer
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.nn.adapters import extract_adapter, freeze_shared, model_for_new_slot
 from metacontroller.model.nn.batch import EpisodeBatch
-from metacontroller.model.nn.inference import is_temperature
+from metacontroller.model.nn.inference import is_positive_number
 from metacontroller.model.nn.model import MetaController
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.train.loop import FitConfig, check_anchor, fit
@@ -87,6 +87,11 @@ class FinetuneConfig:
     several, the kept snapshot is scored at each and keeps the best (which needs a selector). Choosing among
     1, 1.5, 2 and 3 so raised wolf walk over three adapters from 5.3 to 11.9 and moved six other held-out
     tasks within their seeds' spread (+0.9 on the seven; results/README.md, thirty-fourth session)."""
+    action_gains: tuple[float, ...] = (1.0,)
+    """Factors on the action head's output before its tanh at serving (the adapter's `action_gain`); with
+    several, chosen like `temperatures`, after them. A regression's actions shrink toward the demos' mean
+    where it is unsure, and the wolf's SAC demos are bang-bang (27% of their actions beyond 0.95, ours' 0-12%
+    in closed loop; results/README.md, thirty-eighth session)."""
     dropout: bool = False
     """Dropout and drop-path in the frozen backbone while the adapter trains. Off, the adapter fits the
     network that serving runs: the final loss fell 1.5-3.3x on all 8 held-out tasks (hopper-stand, 1,200
@@ -101,7 +106,8 @@ class FinetuneConfig:
         rank = self.lora_rank
         if rank is not None and (not isinstance(rank, int) or isinstance(rank, bool) or rank < 1):
             raise InvalidInputError(f"lora_rank must be a positive integer, got {rank!r}")
-        check_temperatures(self.temperatures)
+        check_factors("temperatures", self.temperatures)
+        check_factors("action_gains", self.action_gains)
         check_anchor(self.anchor)
         for name in ("batch_size", "support_windows"):
             value = getattr(self, name)
@@ -109,10 +115,22 @@ class FinetuneConfig:
                 raise InvalidInputError(f"{name} must be an integer in [1, 256], got {value!r}")
 
 
-def check_temperatures(temperatures: tuple[float, ...]) -> None:
-    positive = all(is_temperature(t) for t in temperatures)
-    if not (temperatures and positive and len(set(temperatures)) == len(temperatures)):
-        raise InvalidInputError(f"temperatures must be distinct positive numbers: {temperatures!r}")
+def check_factors(name: str, factors: tuple[float, ...]) -> None:
+    """Serving factors to choose among (`temperatures`, `action_gains`): distinct positive numbers."""
+    positive = all(is_positive_number(f) for f in factors)
+    if not (factors and positive and len(set(factors)) == len(factors)):
+        raise InvalidInputError(f"{name} must be distinct positive numbers: {factors!r}")
+
+
+def _choose_factor(adapter: Adapter, key: str, factors: tuple[float, ...],
+                   select: Callable[[Adapter], float]) -> dict[str, float]:
+    """Set the adapter's serving factor `key` to the first of `factors` that scores best; their scores."""
+    scores = {}
+    for factor in factors:
+        adapter.metadata[key] = factor
+        scores[factor] = select(adapter)
+    adapter.metadata[key] = max(scores, key=scores.__getitem__)
+    return {str(f): score for f, score in scores.items()}
 
 
 def closest_seen_embodiments(backbone: Backbone, spec: EmbodimentSpec) -> list[str]:
@@ -186,8 +204,9 @@ def finetune(
     """Train a new adapter. With `select` (e.g. the mean return on held-out selection states, never the
     evaluation states), snapshots are scored along the way, the best one is returned and the learning
     curve is recorded in its metadata."""
-    if len(config.temperatures) > 1 and select is None:
-        raise InvalidInputError("several matching temperatures need a selector to choose among them")
+    if max(len(config.temperatures), len(config.action_gains)) > 1 and select is None:
+        raise InvalidInputError("several matching temperatures or action gains need a selector to choose "
+                                "among them")
     rank = backbone.config.lora_rank if config.lora_rank is None else config.lora_rank
     if rank > backbone.config.hidden:
         raise InvalidInputError(f"lora_rank must be at most the backbone's hidden size "
@@ -223,6 +242,7 @@ def finetune(
             "initialized_from": source,
             "seen_embodiment": seen,
             "matching_temperature": config.temperatures[0],
+            "action_gain": config.action_gains[0],
             "metrics": {"demonstrations": len(demos), "initial_losses": candidate_losses},
         }
         return Adapter(tensors=extract_adapter(model, 0, 0), metadata=metadata)
@@ -235,13 +255,11 @@ def finetune(
                   select=(lambda: select(snapshot())) if select else None, on_event=on_event,
                   should_stop=should_stop)  # fmt: skip
     adapter = snapshot()  # the model now holds the selected (or the last) snapshot
-    if len(config.temperatures) > 1 and select is not None:  # (without a selector, refused above)
-        scores = {}
-        for temperature in config.temperatures:
-            adapter.metadata["matching_temperature"] = temperature
-            scores[temperature] = select(adapter)
-        adapter.metadata["matching_temperature"] = max(scores, key=scores.__getitem__)  # the first best
-        metrics["temperature_scores"] = {str(t): score for t, score in scores.items()}
+    if select is not None:  # several factors without a selector are refused above
+        for key, factors, scores_key in (("matching_temperature", config.temperatures, "temperature_scores"),
+                                         ("action_gain", config.action_gains, "action_gain_scores")):
+            if len(factors) > 1:
+                metrics[scores_key] = _choose_factor(adapter, key, factors, select)
     adapter.metadata["metrics"].update(metrics)
     adapter.metadata["metrics"]["seconds"] = time.perf_counter() - started
     return adapter

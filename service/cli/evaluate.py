@@ -26,6 +26,9 @@ class Args:
     """Which fixed initial states."""
     temperature: float | None = None
     """sigma's attention temperature to serve the adapter at, instead of its own (`matching_temperature`)."""
+    action_gain: float | None = None
+    """Factor on the action head's output before its tanh to serve the adapter at, instead of its own
+    (`action_gain`)."""
     action_noise: float = 0.0
     """Uniform action noise as a fraction of each actuator's range (paper: 0.02, 0.05, 0.1)."""
     video: Path | None = None
@@ -43,7 +46,7 @@ class Args:
 def run(args: Args) -> int:
     from metacontroller.model.data.splits import load_splits
     from metacontroller.model.eval.fewshot import demonstrations, evaluate, score, seen_task_adapter
-    from metacontroller.model.nn.inference import is_temperature
+    from metacontroller.model.nn.inference import is_positive_number
     from metacontroller.model.train.adapter import Adapter
     from metacontroller.model.weights import load_backbone
 
@@ -52,8 +55,9 @@ def run(args: Args) -> int:
     if args.open_loop < 0 or args.open_loop_steps < 0:
         raise SystemExit(f"--open-loop ({args.open_loop}) and --open-loop-steps ({args.open_loop_steps}) "
                          "must be >= 0")  # fmt: skip
-    if args.temperature is not None and not is_temperature(args.temperature):
-        raise SystemExit(f"--temperature must be a positive number, got {args.temperature}")
+    for flag, value in (("--temperature", args.temperature), ("--action-gain", args.action_gain)):
+        if value is not None and not is_positive_number(value):
+            raise SystemExit(f"{flag} must be a positive number, got {value}")
     backbone = load_backbone(args.backbone)
     if args.seen_task is not None:
         try:
@@ -65,8 +69,9 @@ def run(args: Args) -> int:
         adapter = Adapter.load(args.adapter, backbone_hash=backbone.hash)
         task = adapter.metadata["task"]
         demos = demonstrations(task, tuple(adapter.metadata.get("demo_ids", range(5))))
-    if args.temperature is not None:
-        adapter = replace(adapter, metadata={**adapter.metadata, "matching_temperature": args.temperature})
+    overrides = {key: value for key, value in (("matching_temperature", args.temperature),
+                                               ("action_gain", args.action_gain)) if value is not None}
+    adapter = replace(adapter, metadata={**adapter.metadata, **overrides})
     if args.open_loop:
         from dataclasses import asdict
 
@@ -92,6 +97,7 @@ def run(args: Args) -> int:
         "adapter": str(args.adapter) if args.adapter else adapter.metadata["slots"],
         "seeds": args.seeds,
         "temperature": adapter.matching_temperature,
+        "action_gain": adapter.action_gain,
         "action_noise": args.action_noise,
         "return_mean": result.returns.mean,
         "return_stderr": result.returns.stderr,

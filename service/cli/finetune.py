@@ -25,6 +25,9 @@ class Args:
     """Score a snapshot on the selection states every this many steps (0: keep the last)."""
     temperatures: tuple[float, ...] = FinetuneConfig.temperatures
     """sigma's attention temperatures at serving; with several, the selection states choose one."""
+    action_gains: tuple[float, ...] = FinetuneConfig.action_gains
+    """Factors on the action head's output before its tanh at serving; with several, the selection states
+    choose one (after the temperature)."""
     lora_rank: int | None = FinetuneConfig.lora_rank
     """Rank of the adapter's LoRA factors (default: the backbone's)."""
     output: Path | None = None
@@ -45,7 +48,7 @@ def run(args: Args) -> int:
     backbone = load_backbone(args.backbone)
     config = FinetuneConfig(steps=args.steps, learning_rate=args.learning_rate, batch_size=args.batch_size,
                             select_every=args.select_every, temperatures=args.temperatures,
-                            lora_rank=args.lora_rank)  # fmt: skip
+                            action_gains=args.action_gains, lora_rank=args.lora_rank)  # fmt: skip
 
     def show(event: dict) -> None:
         print(json.dumps(event), file=sys.stderr)

@@ -32,6 +32,10 @@ def test_invalid_flags_fail_with_the_reason_not_a_traceback():
     assert out.returncode == 2 and "table1: error: lora_rank must be a positive integer" in out.stderr
     out = metacontroller("evaluate", "--adapter", "a.safetensors", "--temperature", "0")
     assert out.returncode == 1 and "--temperature must be a positive number, got 0.0" in out.stderr
+    out = metacontroller("evaluate", "--adapter", "a.safetensors", "--action-gain", "-1")
+    assert out.returncode == 1 and "--action-gain must be a positive number, got -1.0" in out.stderr
+    out = metacontroller("table1", "--action-gains", "1", "2", "--select-every", "0")
+    assert out.returncode == 2 and "table1: error: several action_gains need select_every > 0" in out.stderr
 
 
 def test_suite_list_json():

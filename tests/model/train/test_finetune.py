@@ -189,6 +189,44 @@ def test_selection_chooses_the_matching_temperature_and_serving_uses_it(tiny_bac
                 **loaded.metadata, "matching_temperature": bad}), env.spec, demos)  # fmt: skip
 
 
+def test_selection_chooses_the_action_gain_after_the_temperature_and_serving_uses_it(tiny_backbone, tmp_path):
+    env, demos = rollout_demos("pendulum-swingup", count=2, steps=20)
+    scored = []
+
+    def select(adapter: Adapter) -> float:  # the selection states favour temperature 3, then gain 1.5
+        scored.append((adapter.matching_temperature, adapter.action_gain))
+        return -abs(adapter.matching_temperature - 3.0) - abs(adapter.action_gain - 1.5)
+
+    config = FinetuneConfig(steps=1, batch_size=1, select_every=1, temperatures=(1.0, 3.0),
+                            action_gains=(1.0, 1.5, 2.0))  # fmt: skip
+    adapter = finetune(tiny_backbone, env.spec, demos, env.name, config, select=select)
+    assert scored == [(1.0, 1.0), (1.0, 1.0), (3.0, 1.0), (3.0, 1.0), (3.0, 1.5), (3.0, 2.0)]
+    assert (adapter.matching_temperature, adapter.action_gain) == (3.0, 1.5)
+    assert adapter.metadata["metrics"]["action_gain_scores"] == {"1.0": -0.5, "1.5": -0.0, "2.0": -0.5}
+    adapter.save(tmp_path / "a.safetensors")
+    loaded = Adapter.load(tmp_path / "a.safetensors")
+    assert loaded.action_gain == 1.5
+
+    def first_actions(adapter: Adapter) -> np.ndarray:
+        policy = AdapterRuntime(tiny_backbone, adapter, env.spec, demos).new_policy()
+        obs = env.reset(seed=3)
+        return np.stack([policy.act(obs.qpos, obs.qvel, obs.extras) for _ in range(3)])
+
+    plain = first_actions(dataclasses.replace(loaded, metadata={**loaded.metadata, "action_gain": 1.0}))
+    # The gain multiplies the head's output before its tanh (pendulum: one actuator, range [-1, 1]).
+    np.testing.assert_allclose(first_actions(loaded), np.tanh(1.5 * np.arctanh(plain)), rtol=1e-4, atol=1e-5)
+
+    for bad in ((), (2.0, 2.0), (-1.0,), (float("nan"),)):
+        with pytest.raises(InvalidInputError, match="action_gains must be distinct positive numbers"):
+            FinetuneConfig(action_gains=bad)
+    with pytest.raises(InvalidInputError, match="need a selector"):
+        finetune(tiny_backbone, env.spec, demos, env.name, FinetuneConfig(steps=1, action_gains=(1.0, 2.0)))
+    for bad in (0, "2", False):
+        with pytest.raises(InvalidDataError, match="action_gain must be a positive number"):
+            AdapterRuntime(tiny_backbone, dataclasses.replace(loaded, metadata={
+                **loaded.metadata, "action_gain": bad}), env.spec, demos)  # fmt: skip
+
+
 def test_an_adapter_of_a_lower_rank_trains_and_serves(tiny_backbone, tmp_path):
     env, demos = rollout_demos("reacher_four-easy", count=3)
     rank = tiny_backbone.config.lora_rank // 2
