@@ -11,6 +11,7 @@ selection score, so adding a level trains only that level. The table itself is w
 RESULTS/table1-<k>shot.json and .md.
 """
 
+import gzip
 import hashlib
 import json
 import shutil
@@ -304,6 +305,24 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
     write_atomically(path, lambda tmp: Path(tmp).write_text(text))
 
 
+def _read_cell(path: Path) -> dict[str, Any]:
+    """A cached cell (`<task>.json.gz`), or the plain `<task>.json` written before cells were compressed;
+    {} if neither exists."""
+    if path.exists():
+        return json.loads(gzip.decompress(path.read_bytes()))
+    plain = path.with_suffix("")
+    return json.loads(plain.read_text()) if plain.exists() else {}
+
+
+def _write_cell(path: Path, data: dict[str, Any]) -> None:
+    """Gzipped: a cell is mostly its runs' returns, curves and candidate losses, and compressed the committed
+    cells took 2.3x fewer bytes of the 64 MiB a device run carries."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = gzip.compress((json.dumps(data, separators=(",", ":")) + "\n").encode(), mtime=0)
+    write_atomically(path, lambda tmp: Path(tmp).write_bytes(blob))
+    path.with_suffix("").unlink(missing_ok=True)  # its plain predecessor, if any: this file holds its runs
+
+
 class _Uncached(Exception):
     """A cell that `cached_only` leaves out."""
 
@@ -312,7 +331,7 @@ def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, s
                settings: dict[str, Any], event: Callable[[dict[str, Any]], None]) -> dict[str, Any]:
     """One cell: its training runs, each reused from `path` when cached with these settings, else trained,
     evaluated and added there."""
-    cached = json.loads(path.read_text()) if path.exists() else {}
+    cached = _read_cell(path)
     runs = {r["seed"]: r for r in cached.get("runs", [])} if cached.get("settings") == settings else {}
     for seed in config.training_seeds:
         if seed in runs:
@@ -333,7 +352,7 @@ def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, s
             runs[seed]["open_loop"] = {**asdict(open_loop_error(controller, unseen)),
                                        "trajectories": [t.meta.index for t in unseen]}  # fmt: skip
         # Runs of seeds this invocation did not ask for stay in the file.
-        _write_json(path, {"settings": settings, "runs": [runs[k] for k in sorted(runs)]})
+        _write_cell(path, {"settings": settings, "runs": [runs[k] for k in sorted(runs)]})
         event({"seed": seed, "normalized_mean": result.normalized_mean, "return_mean": returns.mean})
     return _summarize([runs[k] for k in config.training_seeds], seeds, settings)
 
@@ -351,12 +370,12 @@ def _task_cell(method: str, task: str, config: TableConfig, sources: _Sources, w
         return json.loads(json.dumps(_settings(config, method, task, weights, tuple(seeds))))
 
     if len(config.state_noise) == 1:
-        path = cell_dir / f"{task}.json"
+        path = cell_dir / f"{task}.json.gz"
         return _cell_runs(method, task, config, sources, seeds, path, settings(config), event)
     levels = {}
     for level in config.state_noise:
         single = replace(config, state_noise=(level,))
-        path = cell_dir / f"state-noise-{level}" / f"{task}.json"
+        path = cell_dir / f"state-noise-{level}" / f"{task}.json.gz"
         levels[level] = {r["seed"]: r for r in _cell_runs(method, task, single, sources, seeds, path,
                                                           settings(single), event)["runs"]}  # fmt: skip
     runs = []

@@ -1,6 +1,7 @@
 """Subprocess smoke run of `metacontroller metamorph`, then `metacontroller table1` on one task (tiny)."""
 
 import dataclasses
+import gzip
 import json
 import math
 import os
@@ -85,10 +86,16 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     out = metacontroller(*ours_only, "--lora-rank", rank, env=env)
     assert out.returncode == 0 and out.stderr.count('"cached"') == 1, out.stderr[-3000:]
 
-    # A second training seed trains once more per cell, reuses the first run, and averages both.
+    # A second training seed trains once more per cell, reuses the first run, and averages both. The cell
+    # here is a plain <task>.json, as cells were cached before they were gzipped: it still counts, and
+    # adding the run moves it to <task>.json.gz.
+    cell_file = results / "table1-5shot" / "fsdt" / "reacher_four-easy.json.gz"
+    cell_file.with_suffix("").write_bytes(gzip.decompress(cell_file.read_bytes()))
+    cell_file.unlink()
     fsdt_only = ["fsdt" if a == "ours,fsdt,metamorph" else a for a in args]
     out = metacontroller(*fsdt_only, "--train-seeds", "2", env=env)
     assert out.returncode == 0 and out.stderr.count('"cached"') == 1, out.stderr[-3000:]
+    assert cell_file.exists() and not cell_file.with_suffix("").exists()
     table = json.loads((results / "table1-5shot.json").read_text())
     cell = table["methods"]["fsdt"]["tasks"]["reacher_four-easy"]
     means = [run["normalized_mean"] for run in cell["runs"]]
@@ -121,17 +128,18 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
         assert set(scores) == {"0.0", "0.1", "0.2"} and train["selection_score"] == max(scores.values())
         levels[method] = swept / "table1-5shot" / method / f"state-noise-{train['state_noise']}"
         assert scores[str(train["state_noise"])] == train["selection_score"]
-        cached = json.loads((levels[method] / "reacher_four-easy.json").read_text())
+        cached = json.loads(gzip.decompress((levels[method] / "reacher_four-easy.json.gz").read_bytes()))
         assert cached["runs"][0]["normalized_mean"] == cell["normalized_mean"]
     kept = swept / "table1-5shot" / "ours" / "reacher_four-easy-0.safetensors"
     assert kept.read_bytes() == (levels["ours"] / kept.name).read_bytes()
 
-    # Several matching temperatures: the selection states choose one for ours' kept snapshot, and the
-    # adapter the cell keeps is served at it.
+    # Several matching temperatures and action gains: the selection states choose one of each for ours'
+    # kept snapshot, and the adapter the cell keeps is served at them.
     tempered = results / "tempered"
     out = metacontroller("table1", "--methods", "ours", "--tasks", "reacher_four-easy", "--backbone",
                          "random", "--steps", "2", "--select-every", "2", "--eval-episodes", "1", "--results",
-                         str(tempered), "--threads", "1", "--temperatures", "1", "2", env=env)  # fmt: skip
+                         str(tempered), "--threads", "1", "--temperatures", "1", "2",
+                         "--action-gains", "1", "3", env=env)  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     table = json.loads((tempered / "table1-5shot.json").read_text())
     cell = table["methods"]["ours"]["tasks"]["reacher_four-easy"]
@@ -141,3 +149,6 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     adapter = Adapter.load(tempered / "table1-5shot" / "ours" / "reacher_four-easy-0.safetensors")
     best = max(train["temperature_scores"], key=train["temperature_scores"].__getitem__)
     assert adapter.matching_temperature == float(best)
+    assert cell["settings"]["action_gains"] == [1.0, 3.0]
+    gains = train["action_gain_scores"]
+    assert set(gains) == {"1.0", "3.0"} and adapter.action_gain == float(max(gains, key=gains.__getitem__))
