@@ -91,7 +91,9 @@ class FinetuneConfig:
     """Factors on the action head's output before its tanh at serving (the adapter's `action_gain`); with
     several, chosen like `temperatures`, after them. A regression's actions shrink toward the demos' mean
     where it is unsure, and the wolf's SAC demos are bang-bang (27% of their actions beyond 0.95, ours' 0-12%
-    in closed loop; results/README.md, thirty-eighth session)."""
+    in closed loop). Choosing among 1, 1.5, 2 and 3 raised wolf walk over three seeds from 9.0 (the same
+    adapters at 1) to 30.6, lowered wolf run from 15.7 to 13.8 and kept 1 on the tasks a gain hurts
+    (results/README.md, thirty-eighth session)."""
     dropout: bool = False
     """Dropout and drop-path in the frozen backbone while the adapter trains. Off, the adapter fits the
     network that serving runs: the final loss fell 1.5-3.3x on all 8 held-out tasks (hopper-stand, 1,200
