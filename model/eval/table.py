@@ -297,12 +297,14 @@ def _summarize(runs: list[dict[str, Any]], seeds: list[int], settings: dict[str,
             "random": runs[0]["random"], "runs": runs, "settings": settings}  # fmt: skip
 
 
-def _write_json(path: Path, data: dict[str, Any]) -> None:
+def _write_json(path: Path, data: dict[str, Any], compress: bool = False) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     # Compact: these files are the cache and the record, the markdown is the view, and the tree must stay
     # under the 64 MiB a device run carries (indented, results/ was a third larger).
-    text = json.dumps(data, separators=(",", ":")) + "\n"
-    write_atomically(path, lambda tmp: Path(tmp).write_text(text))
+    blob = (json.dumps(data, separators=(",", ":")) + "\n").encode()
+    if compress:
+        blob = gzip.compress(blob, mtime=0)
+    write_atomically(path, lambda tmp: Path(tmp).write_bytes(blob))
 
 
 def _read_cell(path: Path) -> dict[str, Any]:
@@ -317,9 +319,7 @@ def _read_cell(path: Path) -> dict[str, Any]:
 def _write_cell(path: Path, data: dict[str, Any]) -> None:
     """Gzipped: a cell is mostly its runs' returns, curves and candidate losses, and compressed the committed
     cells took 2.3x fewer bytes of the 64 MiB a device run carries."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    blob = gzip.compress((json.dumps(data, separators=(",", ":")) + "\n").encode(), mtime=0)
-    write_atomically(path, lambda tmp: Path(tmp).write_bytes(blob))
+    _write_json(path, data, compress=True)
     path.with_suffix("").unlink(missing_ok=True)  # its plain predecessor, if any: this file holds its runs
 
 
