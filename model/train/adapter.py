@@ -43,18 +43,19 @@ class Adapter:
     @property
     def matching_temperature(self) -> float:
         """sigma's attention temperature at serving (`prepare`); 1 for adapters written before it existed."""
-        value = self.metadata.get("matching_temperature", 1.0)
-        if not is_positive_number(value):
-            raise InvalidDataError(f"adapter matching_temperature must be a positive number, got {value!r}")
-        return float(value)
+        return self._serving_factor("matching_temperature")
 
     @property
     def action_gain(self) -> float:
         """Factor on the action head's output before its tanh at serving; 1 for adapters written before it
         existed."""
-        value = self.metadata.get("action_gain", 1.0)
+        return self._serving_factor("action_gain")
+
+    def _serving_factor(self, key: str) -> float:
+        """A positive serving factor of the metadata, 1 when absent (adapters written before it existed)."""
+        value = self.metadata.get(key, 1.0)
         if not is_positive_number(value):
-            raise InvalidDataError(f"adapter action_gain must be a positive number, got {value!r}")
+            raise InvalidDataError(f"adapter {key} must be a positive number, got {value!r}")
         return float(value)
 
     def save(self, path: str | Path) -> None:
