@@ -116,15 +116,28 @@ def test_sampling_workers_feed_the_training_step(tmp_path, datasets):
     assert all(np.isfinite(float(r["loss"])) for r in rows)
 
 
-def test_the_schedule_can_be_fitted_to_max_minutes(tmp_path, datasets):
+class StepClock:
+    """A clock that advances a fixed tick per reading, so a run's pace is the same on a busy machine."""
+
+    def __init__(self, tick: float) -> None:
+        self.now, self.tick = 0.0, tick
+
+    def read(self) -> float:
+        self.now += self.tick
+        return self.now
+
+    monotonic = perf_counter = read
+
+
+def test_the_schedule_can_be_fitted_to_max_minutes(tmp_path, datasets, monkeypatch):
+    monkeypatch.setattr("metacontroller.model.train.meta.time", StepClock(tick=0.01))
     backbone = train(tiny(tmp_path, datasets, fit_to_minutes=True, max_minutes=0.1, log_every=1,
                           checkpoint_every=10**6))  # fmt: skip
     with (tmp_path / "run" / "metrics.csv").open() as f:
         rates = [float(row["lr"]) for row in csv.DictReader(f)]
-    # Counted after the calibration steps, the total ends the decay near the deadline (at most a slow step or
-    # two of this busy machine after it: the rate at 90% of the schedule is 0.13 of the peak).
+    # Counted from the calibration steps' pace, the total fits in the 6 s and the decay ends with the run.
     assert backbone.info["steps"] == len(rates) > CALIBRATION_STEPS + 1
-    assert max(rates) == pytest.approx(TrainConfig().learning_rate) and rates[-1] < 0.13 * max(rates)
+    assert max(rates) == pytest.approx(TrainConfig().learning_rate) and rates[-1] < 0.02 * max(rates)
     with pytest.raises(InvalidInputError, match="fit_to_minutes needs max_minutes > 0"):
         TrainConfig(fit_to_minutes=True)
 
