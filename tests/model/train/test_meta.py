@@ -147,7 +147,8 @@ def test_max_minutes_stops_and_checkpoints(tmp_path, datasets):
     assert backbone.info["steps"] == 0 and (tmp_path / "run" / "checkpoint.pt").exists()
 
 
-def test_a_run_stopped_between_log_steps_logs_its_last_steps(tmp_path, datasets):
+def test_a_run_stopped_between_log_steps_logs_its_last_steps(tmp_path, datasets, monkeypatch):
+    monkeypatch.setattr("metacontroller.model.train.meta.time", StepClock(tick=0.05))
     backbone = train(tiny(tmp_path, datasets, steps=10**6, log_every=10**6, max_minutes=0.03))
     with (tmp_path / "run" / "metrics.csv").open() as f:
         rows = list(csv.DictReader(f))
