@@ -3,11 +3,11 @@
 For each (method, task): train on the task's fixed k-shot demonstrations (ours: `finetune_on_task`; the
 baselines: their own training), select snapshots on the selection states, report the return on the
 evaluation states and its normalized score. A cell repeats this for `train_seeds` training seeds and
-reports their mean. Every finished training run is cached in RESULTS/table1-<k>shot/<method>/<task>.json
+reports their mean. Every finished training run is cached in RESULTS/table1-<k>shot/<method>/<task>.json.gz
 together with the settings and weights that produced it, so an interrupted run resumes, more seeds add to
 the runs already there, and a run with other settings recomputes. Several state-noise levels make a cell of
-each level's cached runs (<method>/state-noise-<level>/<task>.json): each seed keeps the level with the best
-selection score, so adding a level trains only that level. The table itself is written as
+each level's cached runs (<method>/state-noise-<level>/<task>.json.gz): each seed keeps the level with the
+best selection score, so adding a level trains only that level. The table itself is written as
 RESULTS/table1-<k>shot.json and .md.
 """
 
