@@ -8,7 +8,8 @@ together with the settings and weights that produced it, so an interrupted run r
 the runs already there, and a run with other settings recomputes. Several state-noise levels make a cell of
 each level's cached runs (<method>/state-noise-<level>/<task>.json.gz): each seed keeps the level with the
 best selection score, so adding a level trains only that level. The table itself is written as
-RESULTS/table1-<k>shot.json and .md.
+RESULTS/table1-<k>shot.json and .md, and shows every cell cached in RESULTS with the same settings, not
+only the requested ones.
 """
 
 import gzip
@@ -393,22 +394,24 @@ def _task_cell(method: str, task: str, config: TableConfig, sources: _Sources, w
 
 def run_table(config: TableConfig, command: str = "",
               on_event: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Compute (or reuse) every (method, task) cell; write RESULTS/table1-<k>shot.json and .md."""
+    """Compute (or reuse) every requested (method, task) cell; write RESULTS/table1-<k>shot.json and .md.
+
+    The table is the view of RESULTS' whole cache: the cells of other methods and held-out tasks already
+    cached there with the same settings are read back too, so that refreshing one cell keeps the rest."""
     if config.threads:
         torch.set_num_threads(config.threads)
     seeds = load_splits().eval_seeds[: config.eval_episodes or None]
     sources = _Sources(config)
+    tasks = tuple(dict.fromkeys(HELD_OUT + config.task_names))
     methods: dict[str, Any] = {}
-    for method in config.method_ids:
+    for method, weights in _table_methods(config, sources).items():
         cells: dict[str, Any] = {}
-        weights = sources.weights(method)
-        for task in config.task_names:
-            def event(e: dict[str, Any], method: str = method, task: str = task) -> None:
-                if on_event is not None:
-                    on_event({"method": method, "task": task, **e})
-
+        for task in tasks:
+            requested = method in config.method_ids and task in config.task_names
+            event = _tagged(on_event if requested else None, method, task)
+            cell_config = config if requested else replace(config, cached_only=True)
             try:
-                cells[task] = _task_cell(method, task, config, sources, weights, seeds, event)
+                cells[task] = _task_cell(method, task, cell_config, sources, weights, seeds, event)
             except _Uncached as uncached:
                 event({"left_out": str(uncached)})
         if not cells:
@@ -416,13 +419,42 @@ def run_table(config: TableConfig, command: str = "",
         means = [c["normalized_mean"] for c in cells.values()]
         methods[method] = {"name": METHODS[method], "tasks": cells,
                            "average": {"normalized_mean": float(np.mean(means)), "tasks": len(means)}}
+    shown = {t for row in methods.values() for t in row["tasks"]}
     table = {"table": config.name, "shots": config.shots, "command": command,
-             "date": datetime.now(UTC).isoformat(timespec="seconds"), "tasks": list(config.task_names),
+             "date": datetime.now(UTC).isoformat(timespec="seconds"),
+             "tasks": [t for t in tasks if t in shown or t in config.task_names],
              "eval_seeds": list(seeds), "train_seeds": list(config.training_seeds), "methods": methods,
              "paper": paper_rows(config.shots)}  # fmt: skip
     _write_json(config.results / f"{config.name}.json", table)
     (config.results / f"{config.name}.md").write_text(markdown(table))
     return table
+
+
+def _tagged(on_event: Callable[[dict[str, Any]], None] | None, method: str,
+            task: str) -> Callable[[dict[str, Any]], None]:
+    """A cell's events, tagged with its method and task (dropped without `on_event`)."""
+
+    def event(e: dict[str, Any]) -> None:
+        if on_event is not None:
+            on_event({"method": method, "task": task, **e})
+
+    return event
+
+
+def _table_methods(config: TableConfig, sources: _Sources) -> dict[str, str]:
+    """The table's methods, in the paper's row order, with the hash of the weights each starts from: the
+    requested ones, and every other whose cells RESULTS holds (left out if its weights cannot be loaded:
+    nobody asked for it)."""
+    methods = {}
+    for method in METHODS:
+        if method in config.method_ids:
+            methods[method] = sources.weights(method)
+        elif (config.results / config.name / method).is_dir():
+            try:
+                methods[method] = sources.weights(method)
+            except FileNotFoundError:
+                continue
+    return methods
 
 
 def paper_rows(shots: int) -> dict[str, Any]:

@@ -1,6 +1,7 @@
 """Reproduce the paper's Table 1: k-shot behaviour cloning on the 8 held-out tasks, ours vs. FS-DT and
 MetaMorph, normalized scores on the 20 evaluation states. Writes RESULTS/table1-<k>shot.json and .md;
-finished (method, task) cells are cached under RESULTS/table1-<k>shot/, so an interrupted run resumes.
+finished (method, task) cells are cached under RESULTS/table1-<k>shot/, so an interrupted run resumes,
+and the table shows every cell cached there with the same settings (rerunning one keeps the others).
 MetaMorph needs its meta-trained model first: `metacontroller metamorph`."""
 
 import json

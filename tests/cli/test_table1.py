@@ -85,6 +85,9 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     rank = str(Backbone.random().config.lora_rank)
     out = metacontroller(*ours_only, "--lora-rank", rank, env=env)
     assert out.returncode == 0 and out.stderr.count('"cached"') == 1, out.stderr[-3000:]
+    # The table it writes still shows the other methods' cells cached in the folder.
+    table = json.loads((results / "table1-5shot.json").read_text())
+    assert list(table["methods"]) == ["fsdt", "metamorph", "ours"]
 
     # A second training seed trains once more per cell, reuses the first run, and averages both. The cell
     # here is a plain <task>.json, as cells were cached before they were gzipped: it still counts, and
