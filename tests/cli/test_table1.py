@@ -64,6 +64,9 @@ def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
         assert open_loop["trajectories"] == [6, 5] and open_loop["steps"] == 2 * 30  # best stage first
         assert cell["open_loop_mse"] == open_loop["mse"] > 0 and cell["open_loop_zero_mse"] > 0
     assert table["paper"]["ours"]["average"] == 71.1
+    cell_file = results / "table1-5shot" / "ours" / "reacher_four-easy.json.gz"
+    assert "initial_losses" in json.loads(gzip.decompress(cell_file.read_bytes()))["runs"][0]["train"]
+    assert "initial_losses" not in table["methods"]["ours"]["tasks"]["reacher_four-easy"]["runs"][0]["train"]
     markdown = (results / "table1-5shot.md").read_text()
     assert "Command: `metacontroller table1 --methods ours,fsdt,metamorph" in markdown
     rows = [line for line in markdown.splitlines() if line.startswith("| ")]
