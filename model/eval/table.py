@@ -294,7 +294,7 @@ def _summarize(runs: list[dict[str, Any]], seeds: list[int], settings: dict[str,
     errors = {"open_loop_mse": float(np.mean([e["mse"] for e in open_loop])),
               "open_loop_zero_mse": open_loop[0]["zero_mse"]} if open_loop else {}  # fmt: skip
     # The cell file keeps each run whole; the table leaves out the initial loss of every candidate slot,
-    # a third of its bytes, which the tracked tree (under 64 MiB) cannot spare.
+    # up to a third of its bytes, which the tracked tree (under 64 MiB) cannot spare.
     slim = [{**r, "train": {k: v for k, v in r["train"].items() if k != "initial_losses"}} for r in runs]
     return {**mean_and_stderr("normalized"), **mean_and_stderr("return"), **errors, "seeds": list(seeds),
             "train_seeds": [r["seed"] for r in runs], "expert": runs[0]["expert"],
