@@ -245,7 +245,9 @@ def finetune(
             "seen_embodiment": seen,
             "matching_temperature": config.temperatures[0],
             "action_gain": config.action_gains[0],
-            "metrics": {"demonstrations": len(demos), "initial_losses": candidate_losses},
+            # runs differ between a CPU that autocasts to bf16 and one that trains in fp32 (`native_bf16`)
+            "metrics": {"demonstrations": len(demos), "initial_losses": candidate_losses,
+                        "precision": "bf16" if config.bf16 else "fp32"},
         }
         return Adapter(tensors=extract_adapter(model, 0, 0), metadata=metadata)
 

@@ -71,6 +71,14 @@ def test_adapter_from_another_backbone_is_refused(tiny_backbone, tmp_path):
         Adapter.load(tmp_path / "junk.safetensors")
 
 
+@pytest.mark.parametrize("bf16", [False, True])
+def test_adapter_records_the_precision_it_trained_in(tiny_backbone, bf16):
+    env, demos = rollout_demos("pendulum-swingup", count=2, steps=20)
+    config = FinetuneConfig(steps=1, batch_size=1, bf16=bf16)
+    adapter = finetune(tiny_backbone, env.spec, demos, env.name, config)
+    assert adapter.metadata["metrics"]["precision"] == ("bf16" if bf16 else "fp32")
+
+
 def test_new_robot_starts_from_the_closest_seen_layout(tiny_backbone):
     env, demos = rollout_demos("reacher_four-hard", count=2, steps=20)
     kinds = tuple(int(k) for k in env.spec.kind_ids)
