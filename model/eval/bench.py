@@ -1,10 +1,10 @@
 """Wall time of closed-loop rollouts, one episode at a time against every episode in lockstep.
 
 ``python -m metacontroller.model.eval.bench --task hopper-hop`` runs the 10 selection episodes of the task
-both ways for each method and prints the seconds and the mean return: ours from the committed 5-shot
-seed-0 adapter of the task (`results/table1-5shot/ours/`), FS-DT and MetaMorph after one training step
-(a rollout costs the same whatever the weights have learned). One at a time is a rollout per seed, as
-every method ran before lockstep rollouts.
+both ways for each method and prints the seconds and the mean return: ours from the 5-shot seed-0 adapter
+of the task in `results/table1-5shot/ours/` (only hopper hop's is committed; without one ours is left out),
+FS-DT and MetaMorph after one training step (a rollout costs the same whatever the weights have learned).
+One at a time is a rollout per seed, as every method ran before lockstep rollouts.
 """
 
 import argparse
