@@ -1,7 +1,7 @@
 """The few-shot protocol on a suite task: fine-tune on a fixed demo subset, select on the selection
 states, report on the evaluation states (three disjoint seed sets, see model/data/splits.py)."""
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -78,21 +78,40 @@ def seen_task_adapter(
     return Adapter(tensors=tensors, metadata=metadata), [dataset[i] for i in ids]
 
 
+def mean_return(returns: Rollouts) -> float:
+    return returns.mean
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Where a run's snapshots are scored and how: the initial states rolled out and the score of their
+    returns. The protocol's is the selection states' mean return (`protocol_selection`); the selection audit
+    (model/eval/selection_audit.py) rolls out more states and records them."""
+
+    seeds: Sequence[int]
+    score: Callable[[Rollouts], float] = mean_return
+
+
+def protocol_selection() -> Selection:
+    return Selection(load_splits().selection_seeds)
+
+
 def finetune_on_task(
     backbone: Backbone,
     task: str,
     shots: int,
     config: FinetuneConfig,
     on_event: Callable[[dict[str, Any]], None] | None = None,
+    selection: Selection | None = None,
 ) -> Adapter:
     """Fine-tune on the k-shot demos; with config.select_every, keep the snapshot with the best mean return
-    on the selection seeds."""
+    on the selection seeds (or the best score of `selection`)."""
     ids = demo_ids(shots)
     demos = demonstrations(task, ids)
-    selection = load_splits().selection_seeds
+    scored_on = selection or protocol_selection()
 
     def select(candidate: Adapter) -> float:
-        return evaluate(backbone, candidate, task, demos, selection).mean
+        return scored_on.score(evaluate(backbone, candidate, task, demos, scored_on.seeds))
 
     spec = embodiment_spec(TASKS[task].embodiment)
     adapter = finetune(backbone, spec, demos, task, config, on_event=on_event,

@@ -32,7 +32,15 @@ from metacontroller.model.data.store import TaskDataset
 from metacontroller.model.errors import InvalidInputError
 from metacontroller.model.eval.baselines.fsdt import FSDTConfig, train_fsdt
 from metacontroller.model.eval.baselines.metamorph import FinetuneMode, finetune_metamorph
-from metacontroller.model.eval.fewshot import demo_ids, demonstrations, finetune_on_task, score, task_runtime
+from metacontroller.model.eval.fewshot import (
+    Selection,
+    demo_ids,
+    demonstrations,
+    finetune_on_task,
+    protocol_selection,
+    score,
+    task_runtime,
+)
 from metacontroller.model.eval.open_loop import open_loop_error, unseen_trajectories
 from metacontroller.model.eval.rollout import LockstepController, rollout
 from metacontroller.model.suite import TASKS, embodiment_spec
@@ -184,7 +192,7 @@ def _fit_config(config: TableConfig, learning_rate: float) -> FitConfig:
                      select_every=config.select_every, seed=config.seed, ema=config.ema)  # fmt: skip
 
 
-class _Sources:
+class Sources:
     """The pre-trained weights a method starts from, loaded once and only when a cell needs them."""
 
     def __init__(self, config: TableConfig) -> None:
@@ -246,10 +254,12 @@ def _settings(config: TableConfig, method: str, task: str, weights: str,
     return settings
 
 
-def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_dir: Path,
-           on_event: Callable[[dict[str, Any]], None]) -> tuple[LockstepController, dict[str, Any]]:
-    """One few-shot training run at the config's one state-noise level: the trained method's controller and
-    its training metrics. Ours saves its adapter in `cell_dir`."""
+def train_run(method: str, task: str, config: TableConfig, sources: Sources, cell_dir: Path,
+              on_event: Callable[[dict[str, Any]], None] | None = None,
+              selection: Selection | None = None) -> tuple[LockstepController, dict[str, Any]]:  # fmt: skip
+    """One few-shot training run at the config's one state-noise level, its snapshots scored by `selection`
+    (default: the protocol's): the trained method's controller and its training metrics. Ours saves its
+    adapter in `cell_dir`."""
     (state_noise,) = config.state_noise
     demos = demonstrations(task, demo_ids(config.shots))
     if method == "ours":
@@ -262,14 +272,15 @@ def _train(method: str, task: str, config: TableConfig, sources: _Sources, cell_
                                          temperatures=config.temperatures,
                                          action_gains=config.action_gains,
                                          lora_rank=config.lora_rank)  # fmt: skip
-        adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event)
+        adapter = finetune_on_task(backbone, task, config.shots, finetune_config, on_event=on_event,
+                                   selection=selection)  # fmt: skip
         adapter.save(cell_dir / f"{task}-{config.seed}.safetensors")
         return task_runtime(backbone, adapter, task, demos).new_group(), dict(adapter.metadata["metrics"])
     spec = embodiment_spec(TASKS[task].embodiment)
-    selection = load_splits().selection_seeds
+    scored_on = selection or protocol_selection()
 
     def select(controller: LockstepController) -> float:
-        return rollout(task, controller, selection).mean
+        return scored_on.score(rollout(task, controller, scored_on.seeds))
 
     chosen = select if config.select_every else None
     if method == "fsdt":
@@ -331,7 +342,7 @@ class _Uncached(Exception):
     """A cell that `cached_only` leaves out."""
 
 
-def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, seeds: list[int], path: Path,
+def _cell_runs(method: str, task: str, config: TableConfig, sources: Sources, seeds: list[int], path: Path,
                settings: dict[str, Any], event: Callable[[dict[str, Any]], None]) -> dict[str, Any]:
     """One cell: its training runs, each reused from `path` when cached with these settings, else trained,
     evaluated and added there."""
@@ -344,7 +355,7 @@ def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, s
         if config.cached_only:
             raise _Uncached(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        controller, train = _train(method, task, replace(config, seed=seed), sources, path.parent, event)
+        controller, train = train_run(method, task, replace(config, seed=seed), sources, path.parent, event)
         returns = rollout(task, controller, seeds)
         result = score(task, returns)
         unseen = unseen_trajectories(task, demo_ids(config.shots), OPEN_LOOP_TRAJECTORIES)
@@ -361,7 +372,7 @@ def _cell_runs(method: str, task: str, config: TableConfig, sources: _Sources, s
     return _summarize([runs[k] for k in config.training_seeds], seeds, settings)
 
 
-def _task_cell(method: str, task: str, config: TableConfig, sources: _Sources, weights: str,
+def _task_cell(method: str, task: str, config: TableConfig, sources: Sources, weights: str,
                seeds: list[int], event: Callable[[dict[str, Any]], None]) -> dict[str, Any]:
     """One cell. With several state-noise levels, each level's runs are a cell of their own, cached in
     <method>/state-noise-<level>/, and each training seed keeps the level whose run has the best selection
@@ -404,7 +415,7 @@ def run_table(config: TableConfig, command: str = "",
     if config.threads:
         torch.set_num_threads(config.threads)
     seeds = load_splits().eval_seeds[: config.eval_episodes or None]
-    sources = _Sources(config)
+    sources = Sources(config)
     tasks = tuple(dict.fromkeys(HELD_OUT + config.task_names))
     methods: dict[str, Any] = {}
     for method, weights in _table_methods(config, sources).items():
@@ -444,7 +455,7 @@ def _tagged(on_event: Callable[[dict[str, Any]], None] | None, method: str,
     return event
 
 
-def _table_methods(config: TableConfig, sources: _Sources) -> dict[str, str]:
+def _table_methods(config: TableConfig, sources: Sources) -> dict[str, str]:
     """The table's methods, in the paper's row order, with the hash of the weights each starts from: the
     requested ones, and every other whose cells RESULTS holds (left out if its weights cannot be loaded:
     nobody asked for it)."""
