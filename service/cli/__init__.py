@@ -25,6 +25,7 @@ COMMANDS = {
     "evaluate": "Evaluate an adapter on a task's evaluation states.",
     "metamorph": "Meta-train the MetaMorph baseline (for table1).",
     "table1": "Reproduce the paper's Table 1: ours vs. FS-DT and MetaMorph on the held-out tasks.",
+    "audit": "Score every snapshot of one table run on more states: what choosing on 10 states costs.",
     "bench": "Benchmark action latency and fine-tuning time.",
 }
 

@@ -11,7 +11,6 @@ from pathlib import Path
 
 from support.demos import write_dataset
 
-from metacontroller.model.data.format import load, save
 from metacontroller.model.data.splits import default_splits, write_splits
 from metacontroller.model.train.adapter import Adapter
 from metacontroller.model.weights.backbone import Backbone
@@ -22,21 +21,13 @@ def metacontroller(*args: str, env: dict[str, str]) -> subprocess.CompletedProce
     return subprocess.run(command, capture_output=True, text=True, timeout=180, env=env)
 
 
-def write_scored_dataset(root: Path, task: str, count: int) -> None:
-    """Demos with an episode return, so the normalized score has an expert to divide by."""
-    write_dataset(root, task, count)
-    for path in sorted((root / task).glob("*.npz")):
-        trajectory = load(path)
-        save(dataclasses.replace(trajectory, meta=dataclasses.replace(trajectory.meta, episode_return=500.0)),
-             path)  # fmt: skip
-
-
 def test_metamorph_then_table1_writes_json_and_markdown_and_resumes(tmp_path):
     root = tmp_path / "datasets"
     # Two selection states instead of 10: each selection is a rollout per state (CI time).
     splits = default_splits()
     write_splits(dataclasses.replace(splits, selection_seeds=splits.selection_seeds[:2]), root)
-    write_scored_dataset(root, "reacher_four-easy", count=7)  # 5 demos + 2 to compare open-loop
+    # 5 demos + 2 to compare open-loop; an expert return for the normalized score to divide by.
+    write_dataset(root, "reacher_four-easy", count=7, episode_return=500.0)
     write_dataset(root, "pendulum-swingup", count=3)
     env = {**os.environ, "METACONTROLLER_DATASETS": str(root), "OMP_NUM_THREADS": "1"}
 

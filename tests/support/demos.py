@@ -24,8 +24,10 @@ def rollout_demos(task: str, count: int, steps: int = 40) -> tuple[TaskEnv, list
     return env, demos
 
 
-def write_dataset(root, task: str, count: int, steps: int = 30, expert: str = "random") -> None:
-    """A tiny on-disk dataset of random-action trajectories in the project's format."""
+def write_dataset(root, task: str, count: int, steps: int = 30, expert: str = "random",
+                  episode_return: float = 0.0) -> None:  # fmt: skip
+    """A tiny on-disk dataset of random-action trajectories in the project's format (`episode_return`: the
+    expert return a normalized score divides by)."""
     from metacontroller.model.data.format import Trajectory, TrajectoryMeta, save
     from metacontroller.model.data.store import trajectory_path
 
@@ -33,7 +35,7 @@ def write_dataset(root, task: str, count: int, steps: int = 30, expert: str = "r
     for index, d in enumerate(demos):
         meta = TrajectoryMeta(task=task, embodiment=env.info.embodiment, embodiment_id=env.spec.id,
                               expert=expert, stage=index, seed=index, index=index, steps=steps,
-                              episode_return=0.0)  # fmt: skip
+                              episode_return=episode_return)  # fmt: skip
         trajectory = Trajectory(qpos=d.qpos, qvel=d.qvel, extras=d.extras, action=d.action,
                                 reward=np.zeros(steps), init_state=np.zeros(3), meta=meta)  # fmt: skip
         path = trajectory_path(root, task, index)
