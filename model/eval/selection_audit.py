@@ -81,8 +81,7 @@ def run_audit(config: AuditConfig) -> Path:
         r = returns.returns
         protocol = float(np.mean(r[:n]))
         evaluated = score(config.task, Rollouts(r[n + m :], evaluation))
-        rows.append({"snapshot": config.select_every * (len(rows) + 1), "selection": protocol,
-                     "selection_more": float(np.mean(r[: n + m])),
+        rows.append({"selection": protocol, "selection_more": float(np.mean(r[: n + m])),
                      "evaluation_return": evaluated.returns.mean,
                      "evaluation_normalized": evaluated.normalized_mean})  # fmt: skip
         return protocol
@@ -90,9 +89,9 @@ def run_audit(config: AuditConfig) -> Path:
     table = TableConfig(methods=config.method, backbone=config.backbone, steps=config.steps,
                         select_every=config.select_every, seed=config.seed)  # fmt: skip
     config.output.mkdir(parents=True, exist_ok=True)
-    train_run(config.method, config.task, table, Sources(table), config.output,
-              selection=Selection(selection + extra + evaluation, record))  # fmt: skip
-    rows[-1]["snapshot"] = config.steps  # the last is scored at the end, whatever the stride
+    _, metrics = train_run(config.method, config.task, table, Sources(table), config.output,
+                           selection=Selection(selection + extra + evaluation, record))  # fmt: skip
+    rows = [{"snapshot": step, **row} for (step, _), row in zip(metrics["curve"], rows, strict=True)]
     path = config.output / f"{config.method}-{config.task}-{config.seed}.jsonl"
     text = "".join(json.dumps(row) + "\n" for row in rows)
     write_atomically(path, lambda tmp: Path(tmp).write_text(text))
